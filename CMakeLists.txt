@@ -1,0 +1,51 @@
+cmake_minimum_required(VERSION 3.25)
+project(relcam VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 23)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(RELCAM_BUILD_TESTS "Build the unit, integration and accuracy tests" ON)
+option(RELCAM_BUILD_BENCHMARKS "Build the speed-against-error benchmark" ON)
+option(RELCAM_WERROR "Treat compiler warnings as errors" OFF)
+option(RELCAM_SANITIZERS "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+# Warnings for every relcam target.
+add_library(relcam_warnings INTERFACE)
+target_compile_options(relcam_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+                                                 -Wnon-virtual-dtor -Wold-style-cast)
+if(RELCAM_WERROR)
+  target_compile_options(relcam_warnings INTERFACE -Werror)
+endif()
+
+if(RELCAM_SANITIZERS)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Boost 1.74 REQUIRED)
+find_package(fmt REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+
+add_subdirectory(common)
+add_subdirectory(render/physics)
+add_subdirectory(daemon)
+
+if(RELCAM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(RELCAM_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

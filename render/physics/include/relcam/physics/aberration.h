@@ -1,0 +1,59 @@
+#pragma once
+// The generalized aberration map g(theta_obs) for one metric and observer, by the cheapest
+// method that meets the requested tolerance: a closed form where physics.md gives one
+// (special relativity; Schwarzschild through Carlson's R_F), otherwise the general tracer.
+// The tracer stays available for every metric as the independent check.
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "relcam/common/error.h"
+#include "relcam/physics/integrator.h"
+#include "relcam/physics/metric_params.h"
+#include "relcam/physics/ray.h"
+
+namespace relcam::physics {
+
+enum class MapMethod {
+  kAuto,        ///< closed form where one exists, else the default integrator
+  kClosedForm,  ///< closed form only (an error for metrics without one)
+  kRk4,         ///< tracer with RK4 + step doubling (the paper's method)
+  kDopri5,      ///< tracer with Dormand-Prince 5(4)
+  kRkf78,       ///< tracer with Fehlberg 7(8)
+};
+
+[[nodiscard]] std::string_view mapMethodName(MapMethod m);
+/// Accepts auto, closed-form, rk4, dopri5, rkf78.
+[[nodiscard]] Expected<MapMethod> parseMapMethod(std::string_view name);
+
+class AberrationMap {
+ public:
+  virtual ~AberrationMap() = default;
+  /// g at theta_obs in [0, pi] (radians).
+  [[nodiscard]] virtual RayResult eval(double theta_obs) const = 0;
+  /// Closed-form escape edge, when one exists.
+  [[nodiscard]] virtual std::optional<double> criticalAngle() const { return std::nullopt; }
+  /// The method actually used, e.g. "closed-form" or "rkf78".
+  [[nodiscard]] virtual std::string method() const = 0;
+  [[nodiscard]] const MetricParams& params() const { return params_; }
+  [[nodiscard]] double tolerance() const { return tolerance_; }
+
+ protected:
+  AberrationMap(const MetricParams& p, double tol) : params_(p), tolerance_(tol) {}
+
+ private:
+  MetricParams params_;
+  double tolerance_;
+};
+
+/// Default integrator tolerance (rtol = atol) of the general path.
+inline constexpr double kDefaultTolerance = 1e-11;
+
+/// Builds the map. `tolerance` is the integrator's local rtol = atol and the read-off target.
+[[nodiscard]] Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(
+    const MetricParams& params, MapMethod method = MapMethod::kAuto,
+    double tolerance = kDefaultTolerance);
+
+}  // namespace relcam::physics

@@ -1,0 +1,126 @@
+#include "relcam/physics/aberration.h"
+
+#include <fmt/format.h>
+
+#include "relcam/physics/alcubierre.h"
+#include "relcam/physics/kerr.h"
+#include "relcam/physics/minkowski.h"
+#include "relcam/physics/schwarzschild.h"
+#include "relcam/physics/tracer.h"
+
+namespace relcam::physics {
+
+std::string_view mapMethodName(MapMethod m) {
+  switch (m) {
+    case MapMethod::kAuto: return "auto";
+    case MapMethod::kClosedForm: return "closed-form";
+    case MapMethod::kRk4: return "rk4";
+    case MapMethod::kDopri5: return "dopri5";
+    case MapMethod::kRkf78: return "rkf78";
+  }
+  return "auto";
+}
+
+Expected<MapMethod> parseMapMethod(std::string_view name) {
+  for (MapMethod m : {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4,
+                      MapMethod::kDopri5, MapMethod::kRkf78}) {
+    if (name == mapMethodName(m)) return m;
+  }
+  return fail(ErrorCode::kInvalidArgument,
+              fmt::format("unknown integrator '{}' (expected auto, closed-form, rk4, dopri5 or "
+                          "rkf78)",
+                          name));
+}
+
+namespace {
+
+class SpecialRelativityClosedForm final : public AberrationMap {
+ public:
+  SpecialRelativityClosedForm(const MetricParams& p, double tol)
+      : AberrationMap(p, tol), d_(dopplerFactor(p.beta)) {}
+  [[nodiscard]] RayResult eval(double theta_obs) const override {
+    return specialRelativityMap(theta_obs, d_);
+  }
+  [[nodiscard]] std::string method() const override { return "closed-form"; }
+
+ private:
+  double d_;
+};
+
+class SchwarzschildClosedForm final : public AberrationMap {
+ public:
+  SchwarzschildClosedForm(const MetricParams& p, double tol) : AberrationMap(p, tol) {}
+  [[nodiscard]] RayResult eval(double theta_obs) const override {
+    return schwarzschildExactMap(theta_obs, params().r_obs);
+  }
+  [[nodiscard]] std::optional<double> criticalAngle() const override {
+    return schwarzschildCriticalAngle(params().r_obs);
+  }
+  [[nodiscard]] std::string method() const override { return "closed-form"; }
+};
+
+class TracedMap final : public AberrationMap {
+ public:
+  TracedMap(const MetricParams& p, double tol, std::unique_ptr<Spacetime> st, IntegratorKind k)
+      : AberrationMap(p, tol), st_(std::move(st)) {
+    cfg_.kind = k;
+    cfg_.rtol = tol;
+    cfg_.atol = tol;
+  }
+  [[nodiscard]] RayResult eval(double theta_obs) const override {
+    return traceRay(*st_, theta_obs, cfg_);
+  }
+  [[nodiscard]] std::optional<double> criticalAngle() const override {
+    return st_->criticalAngle();
+  }
+  [[nodiscard]] std::string method() const override {
+    return std::string(integratorName(cfg_.kind));
+  }
+
+ private:
+  std::unique_ptr<Spacetime> st_;
+  IntegratorConfig cfg_;
+};
+
+std::unique_ptr<Spacetime> makeSpacetime(const MetricParams& p, double tol) {
+  switch (p.kind) {
+    case MetricKind::kMinkowski: return std::make_unique<BoostedMinkowski>(p.beta);
+    case MetricKind::kSchwarzschild: return std::make_unique<Schwarzschild>(p.r_obs, tol);
+    case MetricKind::kKerr: return std::make_unique<KerrAxis>(p.a, p.r_obs, tol);
+    case MetricKind::kAlcubierre:
+      return std::make_unique<Alcubierre>(p.v, p.sigma, p.radius, tol);
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& params,
+                                                           MapMethod method, double tolerance) {
+  if (auto ok = params.validate(); !ok) return std::unexpected(ok.error());
+  if (!(tolerance >= 1e-15 && tolerance <= 1e-2)) {
+    return fail(ErrorCode::kInvalidArgument,
+                fmt::format("--tolerance {} is outside [1e-15, 1e-2]", tolerance));
+  }
+  const bool has_closed = params.kind == MetricKind::kMinkowski ||
+                          params.kind == MetricKind::kSchwarzschild;
+  if (method == MapMethod::kClosedForm && !has_closed) {
+    return fail(ErrorCode::kUnsupported,
+                fmt::format("metric {} has no closed form; use rk4, dopri5 or rkf78",
+                            metricKindName(params.kind)));
+  }
+  if (method == MapMethod::kAuto || method == MapMethod::kClosedForm) {
+    if (params.kind == MetricKind::kMinkowski) {
+      return std::make_unique<SpecialRelativityClosedForm>(params, tolerance);
+    }
+    if (params.kind == MetricKind::kSchwarzschild) {
+      return std::make_unique<SchwarzschildClosedForm>(params, tolerance);
+    }
+  }
+  IntegratorKind kind = IntegratorKind::kRkf78;
+  if (method == MapMethod::kRk4) kind = IntegratorKind::kRk4;
+  if (method == MapMethod::kDopri5) kind = IntegratorKind::kDopri5;
+  return std::make_unique<TracedMap>(params, tolerance, makeSpacetime(params, tolerance), kind);
+}
+
+}  // namespace relcam::physics
