@@ -7,6 +7,7 @@ add_library(relcam_physics
   src/alcubierre.cpp
   src/tracer.cpp
   src/aberration.cpp
+  src/lut.cpp
 )
 add_library(relcam::physics ALIAS relcam_physics)
 target_include_directories(relcam_physics PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
