@@ -549,6 +549,7 @@ Expected<AberrationTable> AberrationTable::parse(std::span<const std::byte> byte
   get(&nsamp, 8);
   get(&hash, 8);
   get(&reserved, 8);
+  if (reserved != 0) return corrupt("reserved prefix field is not zero");
   if (version != kFormatVersion) {
     return fail(ErrorCode::kUnsupported,
                 fmt::format("LUT format version {} (this build reads {})", version,

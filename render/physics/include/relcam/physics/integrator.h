@@ -214,13 +214,15 @@ Flight integrate(Sys& sys, std::array<double, N>& y, double h0, const Integrator
       sys.rhs(y1, f1);
       st.rhs_evals += 1;
     }
-    const double g1 = sys.event(y1);
-    if (g0 < 0.0 && g1 >= 0.0) {
-      // Locate the crossing on the Hermite interpolant (Illinois false position), then land on
-      // it with one exact partial step from the start of this step.
+    // Locate an upward crossing of the event on the Hermite interpolant (Illinois false
+    // position), then land on it with an exact partial step from the start of this step; repeat
+    // on the shorter, more accurate interpolant while the landing still overshoots. A landing
+    // just short of the crossing is kept: the next step finds the crossing again.
+    for (int pass = 0; pass < 4 && g0 < 0.0 && sys.event(y1) > 0.0; ++pass) {
+      const double g1 = sys.event(y1);
       double sa = 0.0, sb = 1.0, ga = g0, gb = g1;
       int side = 0;
-      for (int it = 0; it < 60 && (sb - sa) > 1e-13; ++it) {
+      for (int it = 0; it < 60 && (sb - sa) > 1e-14; ++it) {
         double sm = (sa * gb - sb * ga) / (gb - ga);
         if (!(sm > sa && sm < sb)) sm = 0.5 * (sa + sb);
         const double gm = sys.event(detail::hermite(y, f0, y1, f1, h, sm));
@@ -244,11 +246,9 @@ Flight integrate(Sys& sys, std::array<double, N>& y, double h0, const Integrator
         sys.rhs(ye, fe);
         st.rhs_evals += 1;
       }
-      if (sys.event(ye) >= -1e-12) {  // landed (the step is shorter, so at least as accurate)
-        y1 = ye;
-        f1 = fe;
-        h = hs;
-      }
+      y1 = ye;
+      f1 = fe;
+      h = hs;
     }
     y = y1;
     f0 = f1;

@@ -1,0 +1,126 @@
+#include "relcam/daemon/cli.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <sstream>
+#include <vector>
+
+namespace relcam::cli {
+namespace {
+
+using ::testing::HasSubstr;
+
+struct Run {
+  int rc;
+  std::string out, err;
+};
+
+Run run(std::vector<std::string> args, const std::string& input = "") {
+  args.insert(args.begin(), "relcam");
+  std::vector<const char*> argv;
+  for (auto& a : args) argv.push_back(a.c_str());
+  std::istringstream in(input);
+  std::ostringstream out, err;
+  const int rc = runCli(static_cast<int>(argv.size()), argv.data(), in, out, err);
+  return {rc, out.str(), err.str()};
+}
+
+TEST(Cli, MapPrintsTheDocumentedCsv) {
+  auto r = run({"map", "--metric", "schwarzschild", "--r-obs", "10"}, "0\n1.0\n\n3.0\n");
+  ASSERT_EQ(r.rc, 0) << r.err;
+  std::istringstream s(r.out);
+  std::string line;
+  std::getline(s, line);
+  EXPECT_EQ(line, "theta_obs,theta_src,delta_phi,freq_ratio,status");
+  std::getline(s, line);
+  EXPECT_EQ(line, "0,0,0,1.1180339887498949,escaped");
+  std::getline(s, line);
+  EXPECT_THAT(line, HasSubstr(",escaped"));
+  std::getline(s, line);
+  EXPECT_EQ(line, "3,nan,nan,nan,captured");
+}
+
+TEST(Cli, MapMinkowskiMatchesTheClosedForm) {
+  auto r = run({"map", "--metric", "minkowski", "--beta", "0.5"}, "1.5707963267948966\n");
+  ASSERT_EQ(r.rc, 0);
+  // cos theta_src = -beta at theta_obs = pi/2: theta_src = 2 pi / 3.
+  EXPECT_THAT(r.out, HasSubstr("1.5707963267948966,2.094395102393195"));
+}
+
+TEST(Cli, BadInputLineIsNamed) {
+  auto r = run({"map", "--metric", "kerr", "--a", "0.5", "--r-obs", "5"}, "0.1\n0.2\nabc\n");
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_THAT(r.err, HasSubstr("stdin:3"));
+  EXPECT_THAT(r.err, HasSubstr("abc"));
+  EXPECT_EQ(r.out, "");  // nothing half-written
+  r = run({"map", "--metric", "kerr", "--a", "0.5", "--r-obs", "5"}, "0.1\n4\n");
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_THAT(r.err, HasSubstr("stdin:2"));
+  EXPECT_THAT(r.err, HasSubstr("outside [0, pi]"));
+}
+
+TEST(Cli, OptionsAreCheckedAgainstTheMetric) {
+  auto r = run({"map", "--metric", "schwarzschild"});
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_THAT(r.err, HasSubstr("needs --r-obs"));
+  r = run({"map", "--metric", "schwarzschild", "--r-obs", "10", "--beta", "0.3"});
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_THAT(r.err, HasSubstr("--beta is not an option"));
+  r = run({"map", "--metric", "schwarzschild", "--r-obs", "1.5"});
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_THAT(r.err, HasSubstr("horizon"));
+  r = run({"map", "--metric", "minkowski", "--beta", "1"});
+  EXPECT_EQ(r.rc, 2);
+  r = run({"map", "--metric", "wormhole"});
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_THAT(r.err, HasSubstr("unknown metric"));
+  r = run({"map", "--metric", "kerr", "--a", "0.5", "--r-obs", "5", "--integrator", "closed-form"});
+  EXPECT_EQ(r.rc, 2);
+  EXPECT_THAT(r.err, HasSubstr("no closed form"));
+}
+
+TEST(Cli, IntegratorsAgreeOnTheWarp) {
+  const std::string in = "0.3\n1.5707963267948966\n2.5\n";
+  auto a = run({"map", "--metric", "alcubierre", "--v", "2", "--integrator", "rkf78"}, in);
+  auto b = run({"map", "--metric", "alcubierre", "--v", "2", "--integrator", "dopri5",
+                "--tolerance", "1e-12"}, in);
+  ASSERT_EQ(a.rc, 0) << a.err;
+  ASSERT_EQ(b.rc, 0) << b.err;
+  EXPECT_THAT(a.out, HasSubstr("1.5707963267948966,1.5707963267948966,0,1"));
+}
+
+TEST(Cli, HelpExplainsUnits) {
+  auto r = run({"map", "--help"});
+  EXPECT_EQ(r.rc, 0);
+  EXPECT_THAT(r.out, HasSubstr("units of M"));
+  EXPECT_THAT(r.out, HasSubstr("radians"));
+}
+
+TEST(Cli, LutBuildAndInfo) {
+  const auto path = std::filesystem::temp_directory_path() / "relcam-cli-test.lut";
+  auto r = run({"lut", "--metric", "schwarzschild", "--r-obs", "6", "--budget-px", "0.1",
+                "--fov-deg", "60", "--width", "1920", "--out", path.string()});
+  ASSERT_EQ(r.rc, 0) << r.err;
+  auto i = run({"lut", "--info", path.string()});
+  ASSERT_EQ(i.rc, 0) << i.err;
+  EXPECT_THAT(i.out, HasSubstr("\"metric\": \"schwarzschild\""));
+  EXPECT_THAT(i.out, HasSubstr("\"budget_px\": 0.1"));
+  EXPECT_THAT(i.out, HasSubstr("max_error_rad"));
+  // Budget given twice, or not at all, is a usage error.
+  auto bad = run({"lut", "--metric", "schwarzschild", "--r-obs", "6", "--budget-rad", "1e-6",
+                  "--budget-px", "1", "--out", path.string()});
+  EXPECT_EQ(bad.rc, 2);
+  auto corrupt_path = path.string() + ".bad";
+  std::filesystem::copy_file(path, corrupt_path, std::filesystem::copy_options::overwrite_existing);
+  std::filesystem::resize_file(corrupt_path, 100);
+  auto c = run({"lut", "--info", corrupt_path});
+  EXPECT_EQ(c.rc, 1);
+  EXPECT_THAT(c.err, HasSubstr(corrupt_path));
+  std::filesystem::remove(path);
+  std::filesystem::remove(corrupt_path);
+}
+
+}  // namespace
+}  // namespace relcam::cli
