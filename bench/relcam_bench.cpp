@@ -1,0 +1,261 @@
+// Speed against error for the relativistic core (issue: "Speed against error").
+//
+// In one run, per metric: time and right-hand-side evaluations per ray against the max error
+// (from the closed form, or from a tight-tolerance RKF78 run) for each integrator over
+// tolerances 1e-4 .. 1e-12; and per table budget (1, 0.1, 0.01 px at 1920 px over 60 deg) the
+// samples, build time and achieved error for uniform vs adaptive sampling and linear vs cubic.
+// Writes integrators.csv, tables.csv, speed_vs_error.png and REPORT.md into --out.
+//
+//   relcam_bench [--fast] [--out DIR]
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <string>
+#include <sstream>
+#include <thread>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "relcam/common/atomic_file.h"
+#include "relcam/common/plot.h"
+#include "relcam/physics/aberration.h"
+#include "relcam/physics/kerr.h"
+#include "relcam/physics/lut.h"
+#include "relcam/physics/schwarzschild.h"
+
+using namespace relcam;
+using namespace relcam::physics;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+
+struct Case {
+  std::string name;
+  MetricParams p;
+  bool closed;  // reference from the closed form
+};
+
+std::vector<Case> cases() {
+  MetricParams sr, sc, kr, al;
+  sr.kind = MetricKind::kMinkowski;
+  sr.beta = 0.9;
+  sc.kind = MetricKind::kSchwarzschild;
+  sc.r_obs = 10;
+  kr.kind = MetricKind::kKerr;
+  kr.a = 0.998;
+  kr.r_obs = 3;
+  al.kind = MetricKind::kAlcubierre;
+  al.v = 2;
+  return {{"minkowski beta=0.9", sr, true},
+          {"schwarzschild r_obs=10", sc, true},
+          {"kerr a=0.998 r_obs=3", kr, false},
+          {"alcubierre v=2 sigma=8 R=1", al, false}};
+}
+
+/// Rays over the escaping domain, the near-critical rays up to theta_c (1 - 1e-3) included.
+std::vector<double> rays(const MetricParams& p, int n) {
+  double hi = kPi;
+  if (p.kind == MetricKind::kSchwarzschild) hi = schwarzschildCriticalAngle(p.r_obs) * (1 - 1e-3);
+  if (p.kind == MetricKind::kKerr) hi = kerrCriticalAngle(p.a, p.r_obs) * (1 - 1e-3);
+  std::vector<double> v;
+  for (int i = 0; i < n; ++i) v.push_back(hi * i / (n - 1));
+  return v;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+std::string machine() {
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  }
+  return "unknown CPU";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bool fast = false;
+  std::string out = "bench";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--fast") fast = true;
+    else if (a == "--out" && i + 1 < argc) out = argv[++i];
+    else {
+      std::fprintf(stderr, "usage: relcam_bench [--fast] [--out DIR]\n");
+      return 2;
+    }
+  }
+  std::filesystem::create_directories(out);
+  const int nrays = fast ? 64 : 1024;
+  const int repeats = fast ? 1 : 5;
+  const std::vector<double> tols = fast ? std::vector<double>{1e-6, 1e-10}
+                                        : std::vector<double>{1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9,
+                                                              1e-10, 1e-11, 1e-12};
+  const std::vector<double> budgets_px = fast ? std::vector<double>{1.0} : std::vector<double>{1.0, 0.1, 0.01};
+
+  std::string icsv = "metric,method,tolerance,us_per_ray,rhs_per_ray,max_error_rad,escaped\n";
+  std::string report_int;
+  for (const Case& c : cases()) {
+    const auto th = rays(c.p, nrays);
+    // Reference values.
+    auto ref_map = c.closed ? makeAberrationMap(c.p, MapMethod::kClosedForm)
+                            : makeAberrationMap(c.p, MapMethod::kRkf78, 1e-13);
+    std::vector<RayResult> ref;
+    for (double t : th) ref.push_back((*ref_map)->eval(t));
+    std::vector<std::pair<std::string, double>> methods;
+    if (c.closed) methods.push_back({"closed-form", 1e-12});
+    for (const char* m : {"rk4", "dopri5", "rkf78"}) {
+      for (double tol : tols) methods.push_back({m, tol});
+    }
+    for (const auto& [mname, tol] : methods) {
+      auto map = makeAberrationMap(c.p, *parseMapMethod(mname), tol);
+      if (!map) continue;
+      std::vector<double> per_ray;
+      double max_err = 0, evals = 0;
+      int escaped = 0;
+      for (int rep = 0; rep < repeats; ++rep) {
+        evals = 0;
+        escaped = 0;
+        max_err = 0;
+        const auto t0 = Clock::now();
+        for (std::size_t i = 0; i < th.size(); ++i) {
+          const RayResult r = (*map)->eval(th[i]);
+          evals += r.rhs_evals;
+          if (r.escaped() && ref[i].escaped()) {
+            ++escaped;
+            max_err = std::max({max_err, std::abs(r.theta_src - ref[i].theta_src),
+                                std::abs(r.delta_phi - ref[i].delta_phi)});
+          }
+        }
+        per_ray.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count() /
+                          th.size());
+      }
+      const double us = median(per_ray);
+      icsv += fmt::format("{},{},{:.0e},{:.3f},{:.1f},{:.3e},{}\n", c.name, mname, tol, us,
+                          evals / th.size(), max_err, escaped);
+      std::fprintf(stderr, "%-28s %-12s tol %.0e: %8.2f us/ray %7.0f rhs/ray max err %.2e\n",
+                   c.name.c_str(), mname.c_str(), tol, us, evals / th.size(), max_err);
+    }
+  }
+
+  std::string tcsv = "metric,budget_px,budget_rad,sampling,interpolation,samples,evaluations,build_ms,max_error_rad\n";
+  for (const Case& c : cases()) {
+    auto map = makeAberrationMap(c.p);
+    for (double px : budgets_px) {
+      for (Sampling s : {Sampling::kUniform, Sampling::kAdaptive}) {
+        // The fast form (CI smoke run) skips uniform tables of traced metrics: seconds each.
+        if (fast && s == Sampling::kUniform && !c.closed) continue;
+        for (Interpolation in : {Interpolation::kLinear, Interpolation::kCubic}) {
+          LutBuildOptions o;
+          o.budget_rad = pixelBudgetToRadians(px, 60, 1920);
+          o.budget_px = px;
+          o.fov_deg = 60;
+          o.width = 1920;
+          o.sampling = s;
+          o.interpolation = in;
+          std::vector<double> ms;
+          std::size_t samples = 0;
+          std::uint64_t evals = 0;
+          double err = 0;
+          bool ok = true;
+          for (int rep = 0; rep < (fast ? 1 : 3); ++rep) {
+            auto t = AberrationTable::build(**map, o);
+            if (!t) {
+              std::fprintf(stderr, "%s: %s\n", c.name.c_str(), t.error().message.c_str());
+              ok = false;
+              break;
+            }
+            ms.push_back(t->info().build_ms);
+            samples = t->samples().size();
+            evals = t->info().evaluations;
+            err = t->info().max_error_rad;
+          }
+          if (!ok) continue;
+          tcsv += fmt::format("{},{},{:.4e},{},{},{},{},{:.3f},{:.3e}\n", c.name, px, o.budget_rad,
+                              samplingName(s), interpolationName(in), samples, evals, median(ms), err);
+          std::fprintf(stderr, "%-28s %5.2f px %-8s %-6s: %6zu samples %7.2f ms err %.2e\n",
+                       c.name.c_str(), px, std::string(samplingName(s)).c_str(),
+                       std::string(interpolationName(in)).c_str(), samples, median(ms), err);
+        }
+      }
+    }
+  }
+  const std::filesystem::path dir(out);
+  if (!writeFileAtomic(dir / "integrators.csv", icsv) || !writeFileAtomic(dir / "tables.csv", tcsv)) {
+    std::fprintf(stderr, "cannot write results into %s\n", out.c_str());
+    return 1;
+  }
+  // Plot: time per ray against max error, one panel per metric.
+  std::string script = "set datafile separator ','\nset logscale xy\nset grid\nset key bottom left\n"
+                       "set format x '10^{%L}'\nset multiplot layout 2,2 title 'relcam: time per ray against max error (single thread)'\n";
+  const std::string q = gnuplotQuote((dir / "integrators.csv").string());
+  for (const Case& c : cases()) {
+    script += fmt::format("set title '{}'\nset xlabel 'max error (rad)'\nset ylabel 'us per ray'\nplot ", c.name);
+    bool first = true;
+    for (const char* m : {"closed-form", "rk4", "dopri5", "rkf78"}) {
+      if (!c.closed && std::string(m) == "closed-form") continue;
+      if (!first) script += ", ";
+      first = false;
+      script += fmt::format(
+          "{} using ((strcol(1) eq '{}' && strcol(2) eq '{}') ? ($6 > 0 ? $6 : 1e-17) : NaN):4 with "
+          "linespoints pt 7 title '{}'",
+          q, c.name, m, m);
+    }
+    script += "\n";
+  }
+  script += "unset multiplot\n";
+  if (auto p = plotPng(dir / "speed_vs_error.png", script, 1400, 1000); !p) {
+    std::fprintf(stderr, "plot: %s\n", p.error().message.c_str());
+  }
+  // REPORT.md.
+  std::string rep = "# relcam benchmark: speed against error\n\n";
+  rep += fmt::format("Machine: {} ({} hardware threads), single thread. Command: `relcam_bench{}{}`.\n",
+                     machine(), std::thread::hardware_concurrency(), fast ? " --fast" : "",
+                     " --out " + out);
+  rep += fmt::format("Rays per metric: {} over the escaping domain (black holes up to theta_c (1 - 1e-3)); "
+                     "time per ray is the median of {} repeats. Errors are max |theta_src| or |delta_phi| "
+                     "deviations from the closed form (Minkowski, Schwarzschild) or from RKF78 at 1e-13 "
+                     "(Kerr, Alcubierre).\n\n",
+                     nrays, repeats);
+  rep += "## Integrators\n\n| metric | method | tolerance | us/ray | rhs/ray | max error (rad) |\n|---|---|---|---|---|---|\n";
+  {
+    std::istringstream s(icsv);
+    std::string line;
+    std::getline(s, line);
+    while (std::getline(s, line)) {
+      std::vector<std::string> f;
+      std::stringstream ls(line);
+      std::string x;
+      while (std::getline(ls, x, ',')) f.push_back(x);
+      rep += fmt::format("| {} | {} | {} | {} | {} | {} |\n", f[0], f[1], f[2], f[3], f[4], f[5]);
+    }
+  }
+  rep += "\n![speed against error](speed_vs_error.png)\n\n## Tables (1920 px over 60 deg)\n\n"
+         "| metric | budget px | budget rad | sampling | interpolation | samples | evaluations | build ms | max error rad |\n|---|---|---|---|---|---|---|---|---|\n";
+  {
+    std::istringstream s(tcsv);
+    std::string line;
+    std::getline(s, line);
+    while (std::getline(s, line)) {
+      std::string row = "| " + line + " |\n";
+      for (std::size_t pos; (pos = row.find(',')) != std::string::npos;) row.replace(pos, 1, " | ");
+      rep += row;
+    }
+  }
+  (void)report_int;
+  if (!writeFileAtomic(dir / "REPORT.md", rep)) return 1;
+  std::fprintf(stderr, "wrote %s/{integrators.csv,tables.csv,speed_vs_error.png,REPORT.md}\n", out.c_str());
+  return 0;
+}
