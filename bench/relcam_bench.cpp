@@ -7,6 +7,8 @@
 // Writes integrators.csv, tables.csv, speed_vs_error.png and REPORT.md into --out.
 //
 //   relcam_bench [--fast] [--out DIR]
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -14,12 +16,10 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
-#include <string>
 #include <sstream>
+#include <string>
 #include <thread>
 #include <vector>
-
-#include <fmt/format.h>
 
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/plot.h"
@@ -90,8 +90,10 @@ int main(int argc, char** argv) {
   std::string out = "bench";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--fast") fast = true;
-    else if (a == "--out" && i + 1 < argc) out = argv[++i];
+    if (a == "--fast")
+      fast = true;
+    else if (a == "--out" && i + 1 < argc)
+      out = argv[++i];
     else {
       std::fprintf(stderr, "usage: relcam_bench [--fast] [--out DIR]\n");
       return 2;
@@ -100,10 +102,11 @@ int main(int argc, char** argv) {
   std::filesystem::create_directories(out);
   const int nrays = fast ? 64 : 1024;
   const int repeats = fast ? 1 : 5;
-  const std::vector<double> tols = fast ? std::vector<double>{1e-6, 1e-10}
-                                        : std::vector<double>{1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9,
-                                                              1e-10, 1e-11, 1e-12};
-  const std::vector<double> budgets_px = fast ? std::vector<double>{1.0} : std::vector<double>{1.0, 0.1, 0.01};
+  const std::vector<double> tols =
+      fast ? std::vector<double>{1e-6, 1e-10}
+           : std::vector<double>{1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12};
+  const std::vector<double> budgets_px =
+      fast ? std::vector<double>{1.0} : std::vector<double>{1.0, 0.1, 0.01};
 
   std::string icsv = "metric,method,tolerance,us_per_ray,rhs_per_ray,max_error_rad,escaped\n";
   std::string report_int;
@@ -150,7 +153,9 @@ int main(int argc, char** argv) {
     }
   }
 
-  std::string tcsv = "metric,budget_px,budget_rad,sampling,interpolation,samples,evaluations,build_ms,max_error_rad\n";
+  std::string tcsv =
+      "metric,budget_px,budget_rad,sampling,interpolation,samples,evaluations,build_ms,max_error_"
+      "rad\n";
   for (const Case& c : cases()) {
     auto map = makeAberrationMap(c.p);
     for (double px : budgets_px) {
@@ -183,8 +188,9 @@ int main(int argc, char** argv) {
             err = t->info().max_error_rad;
           }
           if (!ok) continue;
-          tcsv += fmt::format("{},{},{:.4e},{},{},{},{},{:.3f},{:.3e}\n", c.name, px, o.budget_rad,
-                              samplingName(s), interpolationName(in), samples, evals, median(ms), err);
+          tcsv +=
+              fmt::format("{},{},{:.4e},{},{},{},{},{:.3f},{:.3e}\n", c.name, px, o.budget_rad,
+                          samplingName(s), interpolationName(in), samples, evals, median(ms), err);
           std::fprintf(stderr, "%-28s %5.2f px %-8s %-6s: %6zu samples %7.2f ms err %.2e\n",
                        c.name.c_str(), px, std::string(samplingName(s)).c_str(),
                        std::string(interpolationName(in)).c_str(), samples, median(ms), err);
@@ -193,23 +199,28 @@ int main(int argc, char** argv) {
     }
   }
   const std::filesystem::path dir(out);
-  if (!writeFileAtomic(dir / "integrators.csv", icsv) || !writeFileAtomic(dir / "tables.csv", tcsv)) {
+  if (!writeFileAtomic(dir / "integrators.csv", icsv) ||
+      !writeFileAtomic(dir / "tables.csv", tcsv)) {
     std::fprintf(stderr, "cannot write results into %s\n", out.c_str());
     return 1;
   }
   // Plot: time per ray against max error, one panel per metric.
-  std::string script = "set datafile separator ','\nset logscale xy\nset grid\nset key bottom left\n"
-                       "set format x '10^{%L}'\nset multiplot layout 2,2 title 'relcam: time per ray against max error (single thread)'\n";
+  std::string script =
+      "set datafile separator ','\nset logscale xy\nset grid\nset key bottom left\n"
+      "set format x '10^{%L}'\nset multiplot layout 2,2 title 'relcam: time per ray against max "
+      "error (single thread)'\n";
   const std::string q = gnuplotQuote((dir / "integrators.csv").string());
   for (const Case& c : cases()) {
-    script += fmt::format("set title '{}'\nset xlabel 'max error (rad)'\nset ylabel 'us per ray'\nplot ", c.name);
+    script += fmt::format(
+        "set title '{}'\nset xlabel 'max error (rad)'\nset ylabel 'us per ray'\nplot ", c.name);
     bool first = true;
     for (const char* m : {"closed-form", "rk4", "dopri5", "rkf78"}) {
       if (!c.closed && std::string(m) == "closed-form") continue;
       if (!first) script += ", ";
       first = false;
       script += fmt::format(
-          "{} using ((strcol(1) eq '{}' && strcol(2) eq '{}') ? ($6 > 0 ? $6 : 1e-17) : NaN):4 with "
+          "{} using ((strcol(1) eq '{}' && strcol(2) eq '{}') ? ($6 > 0 ? $6 : 1e-17) : NaN):4 "
+          "with "
           "linespoints pt 7 title '{}'",
           q, c.name, m, m);
     }
@@ -221,15 +232,18 @@ int main(int argc, char** argv) {
   }
   // REPORT.md.
   std::string rep = "# relcam benchmark: speed against error\n\n";
-  rep += fmt::format("Machine: {} ({} hardware threads), single thread. Command: `relcam_bench{}{}`.\n",
-                     machine(), std::thread::hardware_concurrency(), fast ? " --fast" : "",
-                     " --out " + out);
-  rep += fmt::format("Rays per metric: {} over the escaping domain (black holes up to theta_c (1 - 1e-3)); "
-                     "time per ray is the median of {} repeats. Errors are max |theta_src| or |delta_phi| "
-                     "deviations from the closed form (Minkowski, Schwarzschild) or from RKF78 at 1e-13 "
-                     "(Kerr, Alcubierre).\n\n",
-                     nrays, repeats);
-  rep += "## Integrators\n\n| metric | method | tolerance | us/ray | rhs/ray | max error (rad) |\n|---|---|---|---|---|---|\n";
+  rep += fmt::format(
+      "Machine: {} ({} hardware threads), single thread. Command: `relcam_bench{}{}`.\n", machine(),
+      std::thread::hardware_concurrency(), fast ? " --fast" : "", " --out " + out);
+  rep += fmt::format(
+      "Rays per metric: {} over the escaping domain (black holes up to theta_c (1 - 1e-3)); "
+      "time per ray is the median of {} repeats. Errors are max |theta_src| or |delta_phi| "
+      "deviations from the closed form (Minkowski, Schwarzschild) or from RKF78 at 1e-13 "
+      "(Kerr, Alcubierre).\n\n",
+      nrays, repeats);
+  rep +=
+      "## Integrators\n\n| metric | method | tolerance | us/ray | rhs/ray | max error (rad) "
+      "|\n|---|---|---|---|---|---|\n";
   {
     std::istringstream s(icsv);
     std::string line;
@@ -242,8 +256,10 @@ int main(int argc, char** argv) {
       rep += fmt::format("| {} | {} | {} | {} | {} | {} |\n", f[0], f[1], f[2], f[3], f[4], f[5]);
     }
   }
-  rep += "\n![speed against error](speed_vs_error.png)\n\n## Tables (1920 px over 60 deg)\n\n"
-         "| metric | budget px | budget rad | sampling | interpolation | samples | evaluations | build ms | max error rad |\n|---|---|---|---|---|---|---|---|---|\n";
+  rep +=
+      "\n![speed against error](speed_vs_error.png)\n\n## Tables (1920 px over 60 deg)\n\n"
+      "| metric | budget px | budget rad | sampling | interpolation | samples | evaluations | "
+      "build ms | max error rad |\n|---|---|---|---|---|---|---|---|---|\n";
   {
     std::istringstream s(tcsv);
     std::string line;
@@ -256,6 +272,7 @@ int main(int argc, char** argv) {
   }
   (void)report_int;
   if (!writeFileAtomic(dir / "REPORT.md", rep)) return 1;
-  std::fprintf(stderr, "wrote %s/{integrators.csv,tables.csv,speed_vs_error.png,REPORT.md}\n", out.c_str());
+  std::fprintf(stderr, "wrote %s/{integrators.csv,tables.csv,speed_vs_error.png,REPORT.md}\n",
+               out.c_str());
   return 0;
 }

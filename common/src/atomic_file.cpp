@@ -1,13 +1,12 @@
 #include "relcam/common/atomic_file.h"
 
 #include <fcntl.h>
+#include <fmt/format.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <fstream>
 #include <random>
-
-#include <fmt/format.h>
 
 namespace relcam {
 namespace {
@@ -27,7 +26,8 @@ Expected<void> writeAll(int fd, const std::byte* data, std::size_t size, const s
 
 }  // namespace
 
-Expected<void> writeFileAtomic(const std::filesystem::path& path, std::span<const std::byte> bytes) {
+Expected<void> writeFileAtomic(const std::filesystem::path& path,
+                               std::span<const std::byte> bytes) {
   const std::filesystem::path dir = path.has_parent_path() ? path.parent_path() : ".";
   std::random_device rd;
   const std::string tmp_name =
@@ -65,8 +65,8 @@ Expected<void> writeFileAtomic(const std::filesystem::path& path, std::span<cons
 }
 
 Expected<void> writeFileAtomic(const std::filesystem::path& path, std::string_view text) {
-  return writeFileAtomic(
-      path, std::span<const std::byte>(reinterpret_cast<const std::byte*>(text.data()), text.size()));
+  return writeFileAtomic(path, std::span<const std::byte>(
+                                   reinterpret_cast<const std::byte*>(text.data()), text.size()));
 }
 
 Expected<std::string> readFile(const std::filesystem::path& path, std::size_t max_bytes) {
@@ -76,9 +76,9 @@ Expected<std::string> readFile(const std::filesystem::path& path, std::size_t ma
     return fail(ErrorCode::kIo, fmt::format("cannot open {}: {}", path.string(), ec.message()));
   }
   if (size > max_bytes) {
-    return fail(ErrorCode::kInvalidArgument,
-                fmt::format("{} is {} bytes, more than the limit of {}", path.string(), size,
-                            max_bytes));
+    return fail(
+        ErrorCode::kInvalidArgument,
+        fmt::format("{} is {} bytes, more than the limit of {}", path.string(), size, max_bytes));
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) return fail(ErrorCode::kIo, fmt::format("cannot open {}", path.string()), errno);

@@ -1,13 +1,12 @@
 #include "relcam/common/plot.h"
 
+#include <fmt/format.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <random>
-
-#include <fmt/format.h>
 
 #include "relcam/common/atomic_file.h"
 
@@ -18,8 +17,10 @@ namespace relcam {
 std::string gnuplotQuote(const std::string& s) {
   std::string out = "'";
   for (char c : s) {
-    if (c == '\'') out += "''";
-    else out += c;
+    if (c == '\'')
+      out += "''";
+    else
+      out += c;
   }
   return out + "'";
 }
@@ -29,7 +30,8 @@ Expected<void> plotPng(const std::filesystem::path& png, const std::string& scri
   const std::filesystem::path dir = png.has_parent_path() ? png.parent_path() : ".";
   std::random_device rd;
   const std::string tag = fmt::format("{:08x}", rd());
-  const std::filesystem::path tmp_png = dir / fmt::format(".{}.tmp-{}", png.filename().string(), tag);
+  const std::filesystem::path tmp_png =
+      dir / fmt::format(".{}.tmp-{}", png.filename().string(), tag);
   const std::filesystem::path gp = dir / fmt::format(".{}.gp-{}", png.stem().string(), tag);
   const std::string full = fmt::format(
       "set terminal pngcairo size {},{} enhanced font 'Sans,11'\nset output {}\n{}\nunset output\n",

@@ -1,5 +1,9 @@
 #include "relcam/daemon/cli.h"
 
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+
+#include <CLI/CLI.hpp>
 #include <charconv>
 #include <cmath>
 #include <filesystem>
@@ -8,10 +12,6 @@
 #include <ostream>
 #include <string>
 #include <vector>
-
-#include <CLI/CLI.hpp>
-#include <fmt/format.h>
-#include <fmt/ostream.h>
 
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/plot.h"
@@ -32,19 +32,21 @@ struct MetricOptions {
   double beta = 0, r_obs = 0, a = 0, v = 0, sigma = 8.0, radius = 1.0;
   double tolerance = physics::kDefaultTolerance;
   std::string integrator = "auto";
-  CLI::Option *o_beta = nullptr, *o_r = nullptr, *o_a = nullptr, *o_v = nullptr,
-              *o_sigma = nullptr, *o_radius = nullptr;
+  CLI::Option *o_beta = nullptr, *o_r = nullptr, *o_a = nullptr, *o_v = nullptr, *o_sigma = nullptr,
+              *o_radius = nullptr;
 
   void add(CLI::App& app) {
     app.add_option("--metric", metric,
                    "minkowski | schwarzschild | kerr | alcubierre (G = c = M = 1)");
-    o_beta = app.add_option("--beta", beta, "minkowski: observer speed v/c along the axis, |B| < 1");
+    o_beta =
+        app.add_option("--beta", beta, "minkowski: observer speed v/c along the axis, |B| < 1");
     o_r = app.add_option("--r-obs", r_obs,
                          "schwarzschild, kerr: observer radius in units of M (> horizon)");
     o_a = app.add_option("--a", a, "kerr: spin a/M in [-1, 1]; observer on the spin axis");
     o_v = app.add_option("--v", v, "alcubierre: bubble speed v/c (>= 0, may exceed 1)");
     o_sigma = app.add_option("--sigma", sigma, "alcubierre: wall sharpness, 1/length (default 8)");
-    o_radius = app.add_option("--radius", radius, "alcubierre: bubble radius R, length (default 1)");
+    o_radius =
+        app.add_option("--radius", radius, "alcubierre: bubble radius R, length (default 1)");
     app.add_option("--tolerance", tolerance,
                    "integrator local tolerance (rtol = atol) and read-off target, rad "
                    "(default 1e-11)");
@@ -67,9 +69,12 @@ struct MetricOptions {
     };
     const bool mk = p.kind == MetricKind::kMinkowski, sc = p.kind == MetricKind::kSchwarzschild,
                kr = p.kind == MetricKind::kKerr, al = p.kind == MetricKind::kAlcubierre;
-    const Use uses[] = {{o_beta, "--beta", mk, mk},       {o_r, "--r-obs", sc || kr, sc || kr},
-                        {o_a, "--a", kr, kr},             {o_v, "--v", al, al},
-                        {o_sigma, "--sigma", al, false},  {o_radius, "--radius", al, false}};
+    const Use uses[] = {{o_beta, "--beta", mk, mk},
+                        {o_r, "--r-obs", sc || kr, sc || kr},
+                        {o_a, "--a", kr, kr},
+                        {o_v, "--v", al, al},
+                        {o_sigma, "--sigma", al, false},
+                        {o_radius, "--radius", al, false}};
     for (const Use& u : uses) {
       if (u.opt->count() > 0 && !u.allowed) {
         return fail(ErrorCode::kInvalidArgument,
@@ -171,7 +176,8 @@ int runLut(const MetricOptions& mo, const LutOptions& lo, std::ostream& out, std
   physics::LutBuildOptions bo;
   const bool px = lo.o_px->count() + lo.o_fov->count() + lo.o_width->count() > 0;
   if (px == (lo.o_rad->count() > 0)) {
-    fmt::print(err, "relcam lut: give either --budget-px P --fov-deg F --width W, or --budget-rad E\n");
+    fmt::print(err,
+               "relcam lut: give either --budget-px P --fov-deg F --width W, or --budget-rad E\n");
     return 2;
   }
   if (px) {
@@ -198,9 +204,10 @@ int runLut(const MetricOptions& mo, const LutOptions& lo, std::ostream& out, std
     fmt::print(err, "relcam lut: --sampling must be adaptive or uniform\n");
     return 2;
   }
-  bo.interpolation =
-      lo.interpolation == "linear" ? physics::Interpolation::kLinear : physics::Interpolation::kCubic;
-  bo.sampling = lo.sampling == "uniform" ? physics::Sampling::kUniform : physics::Sampling::kAdaptive;
+  bo.interpolation = lo.interpolation == "linear" ? physics::Interpolation::kLinear
+                                                  : physics::Interpolation::kCubic;
+  bo.sampling =
+      lo.sampling == "uniform" ? physics::Sampling::kUniform : physics::Sampling::kAdaptive;
   auto map = mo.makeMap();
   if (!map) {
     fmt::print(err, "relcam lut: {}\n", map.error().describe());
@@ -328,13 +335,14 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   MetricOptions lut_metric;
   LutOptions lut_opts;
   CLI::App* lut = app.add_subcommand(
-      "lut", "Build an adaptive aberration table (--out FILE), or print a table's header (--info "
-             "FILE).");
+      "lut",
+      "Build an adaptive aberration table (--out FILE), or print a table's header (--info "
+      "FILE).");
   lut_metric.add(*lut);
   lut_opts.o_px = lut->add_option("--budget-px", lut_opts.budget_px,
                                   "error budget in output pixels (with --fov-deg and --width)");
-  lut_opts.o_fov = lut->add_option("--fov-deg", lut_opts.fov_deg,
-                                   "output horizontal field of view, degrees");
+  lut_opts.o_fov =
+      lut->add_option("--fov-deg", lut_opts.fov_deg, "output horizontal field of view, degrees");
   lut_opts.o_width = lut->add_option("--width", lut_opts.width, "output width, pixels");
   lut_opts.o_rad = lut->add_option("--budget-rad", lut_opts.budget_rad,
                                    "error budget of theta_src and delta_phi, radians");
@@ -346,8 +354,9 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   std::string fig_dir = "out";
   int fig_points = 721;
   CLI::App* fig = app.add_subcommand(
-      "figure1", "The paper's figure 1: special-relativistic (beta = 0.8) and warp (v = 0.8, 1, "
-                 "5) aberration curves as figure1.csv and figure1.png.");
+      "figure1",
+      "The paper's figure 1: special-relativistic (beta = 0.8) and warp (v = 0.8, 1, "
+      "5) aberration curves as figure1.csv and figure1.png.");
   fig->add_option("--out", fig_dir, "output directory (default out)");
   fig->add_option("--points", fig_points, "samples over [0, 180] degrees (default 721)")
       ->check(CLI::Range(2, 100000));

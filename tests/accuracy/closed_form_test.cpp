@@ -66,12 +66,14 @@ TEST(SpecialRelativity, ConformalIdentitySlopeEqualsRatio) {
     const double D = dopplerFactor(beta);
     for (double th : {0.001, 0.3, 1.0, 2.0, 3.1}) {
       const double h = 1e-5 * std::min(th, kPi - th);
-      const double slope = (specialRelativityMap(th + h, D).theta_src -
-                            specialRelativityMap(th - h, D).theta_src) / (2 * h);
+      const double slope =
+          (specialRelativityMap(th + h, D).theta_src - specialRelativityMap(th - h, D).theta_src) /
+          (2 * h);
       const double ratio = specialRelativityMap(th, D).freq_ratio;
       EXPECT_NEAR(slope, ratio, 1e-5 * ratio) << beta << " " << th;
       // And sin(theta_src)/sin(theta_obs) = ratio.
-      EXPECT_NEAR(std::sin(specialRelativityMap(th, D).theta_src) / std::sin(th), ratio, 1e-9 * ratio);
+      EXPECT_NEAR(std::sin(specialRelativityMap(th, D).theta_src) / std::sin(th), ratio,
+                  1e-9 * ratio);
     }
   }
 }
@@ -179,8 +181,8 @@ TEST(Integrators, AllThreeAgreeAndConserve) {
         const RayResult r = traceRay(*st, th, tight(kind, 1e-11));
         ASSERT_EQ(r.status, ref.status) << st->name() << th;
         if (!r.escaped()) continue;
-        EXPECT_NEAR(r.theta_src, ref.theta_src, 1e-8) << st->name() << " " << th << " "
-                                                      << integratorName(kind);
+        EXPECT_NEAR(r.theta_src, ref.theta_src, 1e-8)
+            << st->name() << " " << th << " " << integratorName(kind);
         EXPECT_NEAR(r.delta_phi, ref.delta_phi, 1e-8);
         EXPECT_LT(r.hamiltonian_drift, 1e-9);
         EXPECT_LT(r.conserved_drift, 1e-12);  // k_t is exactly conserved: dk_t/dl = 0
@@ -207,7 +209,9 @@ TEST(Integrators, ForwardThenBackwardReturnsToTheObserver) {
           dy[4 + i] = -a[i];
         }
       }
-      double maxStep(const std::array<double, 8>&, const std::array<double, 8>&) const { return 1.0; }
+      double maxStep(const std::array<double, 8>&, const std::array<double, 8>&) const {
+        return 1.0;
+      }
       double event(const std::array<double, 8>& y) const { return dir * (y[1] - r_stop); }
       Flight check(const std::array<double, 8>& y, const std::array<double, 8>&) const {
         return event(y) >= -1e-9 ? Flight::kEscaped : Flight::kContinue;
@@ -221,8 +225,8 @@ TEST(Integrators, ForwardThenBackwardReturnsToTheObserver) {
     Sys back{st, 10.0, -1};
     ASSERT_EQ(integrate(back, y, 0.01, tight(), s2), Flight::kEscaped);
     EXPECT_NEAR(y[1], 10.0, 1e-8);
-    EXPECT_NEAR(y[3], 0.0, 1e-9) << th;              // back at azimuth 0
-    EXPECT_NEAR(-y[5], p.k[1], 1e-9);                // radial momentum restored
+    EXPECT_NEAR(y[3], 0.0, 1e-9) << th;  // back at azimuth 0
+    EXPECT_NEAR(-y[5], p.k[1], 1e-9);    // radial momentum restored
   }
 }
 

@@ -35,7 +35,8 @@ TEST(HardCases, SpecialRelativityNearLightSpeed) {
     EXPECT_NEAR((kPi - specialRelativityMap(kPi - e, D).theta_src) / e, 1 / D, 1e-5 / D);
     const double h = 1e-3 * e;  // slope = ratio in [1/D, D]
     const double slope = (specialRelativityMap(kPi - e + h, D).theta_src -
-                          specialRelativityMap(kPi - e - h, D).theta_src) / (2 * h);
+                          specialRelativityMap(kPi - e - h, D).theta_src) /
+                         (2 * h);
     EXPECT_NEAR(slope, specialRelativityMap(kPi - e, D).freq_ratio, 1e-3 / D);
   }
   // The cone theta_obs < 0.081 deg holds the whole forward hemisphere.
@@ -115,7 +116,7 @@ TEST(HardCases, KerrNearCriticalDiverges) {
   const double tc = kerrCriticalAngle(0.998, 3.0);
   const RayResult r = traceRay(k, tc * (1 - 1e-9), tight());
   ASSERT_TRUE(r.escaped());
-  EXPECT_NEAR(r.theta_src, 27.5, 0.05);   // physics.md [num]
+  EXPECT_NEAR(r.theta_src, 27.5, 0.05);  // physics.md [num]
   EXPECT_NEAR(r.delta_phi, -12.3, 0.05);
   // Logarithmic growth: equal increments per decade of distance to theta_c.
   const RayResult a = traceRay(k, tc * (1 - 1e-3), tight());

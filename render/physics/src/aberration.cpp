@@ -12,18 +12,23 @@ namespace relcam::physics {
 
 std::string_view mapMethodName(MapMethod m) {
   switch (m) {
-    case MapMethod::kAuto: return "auto";
-    case MapMethod::kClosedForm: return "closed-form";
-    case MapMethod::kRk4: return "rk4";
-    case MapMethod::kDopri5: return "dopri5";
-    case MapMethod::kRkf78: return "rkf78";
+    case MapMethod::kAuto:
+      return "auto";
+    case MapMethod::kClosedForm:
+      return "closed-form";
+    case MapMethod::kRk4:
+      return "rk4";
+    case MapMethod::kDopri5:
+      return "dopri5";
+    case MapMethod::kRkf78:
+      return "rkf78";
   }
   return "auto";
 }
 
 Expected<MapMethod> parseMapMethod(std::string_view name) {
-  for (MapMethod m : {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4,
-                      MapMethod::kDopri5, MapMethod::kRkf78}) {
+  for (MapMethod m : {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4, MapMethod::kDopri5,
+                      MapMethod::kRkf78}) {
     if (name == mapMethodName(m)) return m;
   }
   return fail(ErrorCode::kInvalidArgument,
@@ -84,9 +89,12 @@ class TracedMap final : public AberrationMap {
 
 std::unique_ptr<Spacetime> makeSpacetime(const MetricParams& p, double tol) {
   switch (p.kind) {
-    case MetricKind::kMinkowski: return std::make_unique<BoostedMinkowski>(p.beta);
-    case MetricKind::kSchwarzschild: return std::make_unique<Schwarzschild>(p.r_obs, tol);
-    case MetricKind::kKerr: return std::make_unique<KerrAxis>(p.a, p.r_obs, tol);
+    case MetricKind::kMinkowski:
+      return std::make_unique<BoostedMinkowski>(p.beta);
+    case MetricKind::kSchwarzschild:
+      return std::make_unique<Schwarzschild>(p.r_obs, tol);
+    case MetricKind::kKerr:
+      return std::make_unique<KerrAxis>(p.a, p.r_obs, tol);
     case MetricKind::kAlcubierre:
       return std::make_unique<Alcubierre>(p.v, p.sigma, p.radius, tol);
   }
@@ -102,8 +110,8 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
     return fail(ErrorCode::kInvalidArgument,
                 fmt::format("--tolerance {} is outside [1e-15, 1e-2]", tolerance));
   }
-  const bool has_closed = params.kind == MetricKind::kMinkowski ||
-                          params.kind == MetricKind::kSchwarzschild;
+  const bool has_closed =
+      params.kind == MetricKind::kMinkowski || params.kind == MetricKind::kSchwarzschild;
   if (method == MapMethod::kClosedForm && !has_closed) {
     return fail(ErrorCode::kUnsupported,
                 fmt::format("metric {} has no closed form; use rk4, dopri5 or rkf78",

@@ -19,8 +19,8 @@ Alcubierre::Alcubierre(double v, double sigma, double radius, double tolerance)
     : v_(v), sigma_(sigma), radius_(radius), inv_2tanh_(0.5 / std::tanh(sigma * radius)) {
   // Beyond the wall f ~ e^{-2 sigma (r - R)} / tanh(sigma R) and the remaining deflection is
   // ~ v f: stop where v f < tolerance / 100.
-  const double need = std::log(std::max(1.0, 100.0 * std::max(v, 1e-3) * 2.0 * inv_2tanh_ /
-                                                 tolerance));
+  const double need =
+      std::log(std::max(1.0, 100.0 * std::max(v, 1e-3) * 2.0 * inv_2tanh_ / tolerance));
   r_esc_ = radius + std::max(2.0, 0.5 * need) / sigma;
 }
 
@@ -62,8 +62,7 @@ void Alcubierre::inverseMetric(const Vec4& x, Mat4& ginv, std::array<Mat4, 4>* d
   }
 }
 
-void Alcubierre::hamiltonianGradient(const Vec4& x, const Vec4& k, Vec4& dHdx,
-                                     Vec4& dHdk) const {
+void Alcubierre::hamiltonianGradient(const Vec4& x, const Vec4& k, Vec4& dHdx, Vec4& dHdk) const {
   const double r = std::hypot(x[1], x[2], x[3]);
   double f, fp;
   shape(r, f, fp);

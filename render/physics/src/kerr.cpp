@@ -44,24 +44,24 @@ double kerrTwistOffset(double a, double r) {
   const double rm = kM - root;
   const double diff = 2.0 * root;  // r_+ - r_-
   // [a/(r_+ - r_-)] ln((r - r_+)/(r - r_-)) = [a/diff] log1p(-diff/(r - r_-)); limit -a/(r - M).
-  const double logterm = diff > 1e-8 ? (a / diff) * std::log1p(-diff / (r - rm))
-                                     : -a / (r - kM);
+  const double logterm = diff > 1e-8 ? (a / diff) * std::log1p(-diff / (r - rm)) : -a / (r - kM);
   return std::atan(a / r) + logterm;
 }
 
 struct KerrAxis::Geometry {
   double r = 0, F = 0;
-  double l[4] = {};          // covariant l_mu
-  double dr[3] = {};         // d r / d x^i
-  double dF[3] = {};         // d F / d x^i
-  double dl[3][3] = {};      // dl[i][j] = d l_j / d x^i (spatial j = x, y, z)
+  double l[4] = {};      // covariant l_mu
+  double dr[3] = {};     // d r / d x^i
+  double dF[3] = {};     // d F / d x^i
+  double dl[3][3] = {};  // dl[i][j] = d l_j / d x^i (spatial j = x, y, z)
 };
 
 KerrAxis::KerrAxis(double a, double r_obs, double tolerance)
     : a_(a), r_obs_(r_obs), r_plus_(kerrOuterHorizon(a)), r_photon_(kerrPolarPhotonOrbit(a)) {
   // Largest impact parameter of a pixel: sqrt(K) with K = (r^2 + a^2)^2 / Delta at theta = pi/2.
   const double delta = r_obs * r_obs - 2.0 * kM * r_obs + a * a;
-  const double b_max = (r_obs * r_obs + a * a) / std::sqrt(delta);
+  b_max_ = (r_obs * r_obs + a * a) / std::sqrt(delta);
+  const double b_max = b_max_;
   // The direction still bends by ~ M b / r_m^2 beyond r_m.
   r_m_ = std::max({1000.0 * kM, 100.0 * b_max, 3.0 * std::sqrt(kM * b_max / tolerance)});
 }
@@ -103,8 +103,10 @@ void KerrAxis::geometry(const Vec4& X, bool derivatives, Geometry& g) const {
   const double ra2 = ra * ra;
   for (int i = 0; i < 3; ++i) {
     const double dix = i == 0 ? 1.0 : 0.0, diy = i == 1 ? 1.0 : 0.0, diz = i == 2 ? 1.0 : 0.0;
-    g.dl[i][0] = ((g.dr[i] * x + r * dix + a * diy) * ra - (r * x + a * y) * 2.0 * r * g.dr[i]) / ra2;
-    g.dl[i][1] = ((g.dr[i] * y + r * diy - a * dix) * ra - (r * y - a * x) * 2.0 * r * g.dr[i]) / ra2;
+    g.dl[i][0] =
+        ((g.dr[i] * x + r * dix + a * diy) * ra - (r * x + a * y) * 2.0 * r * g.dr[i]) / ra2;
+    g.dl[i][1] =
+        ((g.dr[i] * y + r * diy - a * dix) * ra - (r * y - a * x) * 2.0 * r * g.dr[i]) / ra2;
     g.dl[i][2] = diz / r - z * g.dr[i] / r2;
   }
 }
@@ -182,9 +184,10 @@ Flight KerrAxis::classify(const PhasePoint& p, const Vec4& dxdl) const {
 }
 
 double KerrAxis::maxStep(const PhasePoint& p, const Vec4& dxdl) const {
+  // As for Schwarzschild: 0.3 r near the hole, up to 0.3 r^2 / (10 b_max) far out.
   const double r = ksRadius(p.x[1], p.x[2], p.x[3]);
   const double speed = std::hypot(dxdl[1], dxdl[2], dxdl[3]);
-  return 0.3 * r / std::max(speed, 1e-300);
+  return 0.3 * r * std::max(1.0, r / (10.0 * (b_max_ + kM))) / std::max(speed, 1e-300);
 }
 
 double KerrAxis::escapeEvent(const PhasePoint& p) const {

@@ -1,5 +1,7 @@
 #include "relcam/physics/lut.h"
 
+#include <fmt/chrono.h>
+#include <fmt/format.h>
 #include <xxhash.h>
 
 #include <algorithm>
@@ -7,11 +9,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <numbers>
-
-#include <fmt/chrono.h>
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
+#include <numbers>
 
 #include "relcam/common/atomic_file.h"
 
@@ -29,9 +28,9 @@ constexpr std::size_t kSampleBytes = 8 * sizeof(double);
 constexpr std::uint64_t kMaxSegments = 64;
 constexpr std::uint64_t kMaxSamples = std::uint64_t{1} << 24;
 constexpr std::uint32_t kMaxHeaderBytes = 1u << 20;
-constexpr int kInitialSamples = 17;   // per escaped segment, uniform in x
-constexpr double kDerivStep = 2e-4;   // central-difference step in x for Hermite derivatives
-constexpr double kMinWidth = 1e-13;   // intervals narrower than this (rad) are not split
+constexpr int kInitialSamples = 17;  // per escaped segment, uniform in x
+constexpr double kDerivStep = 2e-4;  // central-difference step in x for Hermite derivatives
+constexpr double kMinWidth = 1e-13;  // intervals narrower than this (rad) are not split
 
 double thetaOf(const LutSegment& s, double x) { return s.log_coord ? s.end - std::exp(-x) : x; }
 double coordOf(const LutSegment& s, double theta) {
@@ -67,7 +66,8 @@ Value interpolate(const LutSample& a, const LutSample& b, double x, Interpolatio
   const double t = (x - a.x) / h;
   if (mode == Interpolation::kLinear) {
     if (dsrc_dx != nullptr) *dsrc_dx = (b.theta_src - a.theta_src) / h;
-    return {a.theta_src + t * (b.theta_src - a.theta_src), a.delta_phi + t * (b.delta_phi - a.delta_phi),
+    return {a.theta_src + t * (b.theta_src - a.theta_src),
+            a.delta_phi + t * (b.delta_phi - a.delta_phi),
             a.log_ratio + t * (b.log_ratio - a.log_ratio)};
   }
   const double t2 = t * t, t3 = t2 * t;
@@ -98,8 +98,8 @@ class Builder {
   [[nodiscard]] std::uint64_t evaluations() const { return evals_; }
 
   /// Sample at x; derivatives by central (or one-sided at segment ends) differences.
-  Expected<LutSample> sample(const LutSegment& seg, double x, bool derivs, double x_lo,
-                             double x_hi, const RayResult* known = nullptr) {
+  Expected<LutSample> sample(const LutSegment& seg, double x, bool derivs, double x_lo, double x_hi,
+                             const RayResult* known = nullptr) {
     const double th = thetaOf(seg, x);
     const RayResult r = known != nullptr ? *known : eval(th);
     if (!r.escaped()) {
@@ -119,9 +119,9 @@ class Builder {
     auto at = [&](double xx) -> Expected<Value> {
       const RayResult q = eval(thetaOf(seg, xx));
       if (!q.escaped()) {
-        return fail(ErrorCode::kNumerical,
-                    fmt::format("derivative probe at theta_obs={:.17g} did not escape",
-                                thetaOf(seg, xx)));
+        return fail(
+            ErrorCode::kNumerical,
+            fmt::format("derivative probe at theta_obs={:.17g} did not escape", thetaOf(seg, xx)));
       }
       return Value{q.theta_src, q.delta_phi, std::log(q.freq_ratio)};
     };
@@ -275,10 +275,10 @@ double pixelBudgetToRadians(double px, double fov_deg, int width) {
 
 std::string lutParamHash(const MetricParams& p, std::string_view method, double tolerance,
                          const LutBuildOptions& o) {
-  const std::string key = fmt::format("relcam-lut v{}|{}|{}|tol={:.17g}|budget={:.17g}|{}|{}",
-                                      AberrationTable::kFormatVersion, p.describe(), method,
-                                      tolerance, o.budget_rad, interpolationName(o.interpolation),
-                                      samplingName(o.sampling));
+  const std::string key =
+      fmt::format("relcam-lut v{}|{}|{}|tol={:.17g}|budget={:.17g}|{}|{}",
+                  AberrationTable::kFormatVersion, p.describe(), method, tolerance, o.budget_rad,
+                  interpolationName(o.interpolation), samplingName(o.sampling));
   return fmt::format("{:016x}", XXH3_64bits(key.data(), key.size()));
 }
 
@@ -327,8 +327,8 @@ Expected<AberrationTable> AberrationTable::build(const AberrationMap& map,
   cur.end = kPi;
   segs.push_back(cur);
   if (segs.size() > kMaxSegments) {
-    return fail(ErrorCode::kNumerical, fmt::format("{} status segments: map too irregular",
-                                                   segs.size()));
+    return fail(ErrorCode::kNumerical,
+                fmt::format("{} status segments: map too irregular", segs.size()));
   }
 
   // 2. Samples in every escaped segment.
@@ -404,8 +404,7 @@ Expected<AberrationTable> AberrationTable::build(const AberrationMap& map,
     return fail(ErrorCode::kNumerical,
                 fmt::format("table check failed: max error {:.3g} rad (budget {:.3g}), ln-ratio "
                             "error {:.3g} (budget {:.3g})",
-                            info.max_error_rad, o.budget_rad, info.max_ratio_error,
-                            kRatioBudget));
+                            info.max_error_rad, o.budget_rad, info.max_ratio_error, kRatioBudget));
   }
   return table;
 }
@@ -421,14 +420,13 @@ RayResult AberrationTable::eval(double theta_obs) const {
   }
   if (seg->status != RayStatus::kEscaped || seg->count < 2) {
     return RayResult::notEscaped(seg->status == RayStatus::kEscaped ? RayStatus::kTrapped
-                                                                   : seg->status);
+                                                                    : seg->status);
   }
   const LutSample* first = samples_.data() + seg->first;
   const LutSample* last = first + seg->count;
   const double x = coordOf(*seg, std::min(theta_obs, std::nextafter(seg->end, 0.0)));
-  const LutSample* hi = std::upper_bound(first, last, x, [](double v, const LutSample& s) {
-    return v < s.x;
-  });
+  const LutSample* hi =
+      std::upper_bound(first, last, x, [](double v, const LutSample& s) { return v < s.x; });
   if (hi == first) ++hi;
   if (hi == last) --hi;  // beyond the last sample: extrapolate the last interval (edge guard)
   const LutSample& a = *(hi - 1);
@@ -551,9 +549,8 @@ Expected<AberrationTable> AberrationTable::parse(std::span<const std::byte> byte
   get(&reserved, 8);
   if (reserved != 0) return corrupt("reserved prefix field is not zero");
   if (version != kFormatVersion) {
-    return fail(ErrorCode::kUnsupported,
-                fmt::format("LUT format version {} (this build reads {})", version,
-                            kFormatVersion));
+    return fail(ErrorCode::kUnsupported, fmt::format("LUT format version {} (this build reads {})",
+                                                     version, kFormatVersion));
   }
   if (hbytes > kMaxHeaderBytes || nseg == 0 || nseg > kMaxSegments || nsamp > kMaxSamples) {
     return corrupt(fmt::format("implausible sizes: header {} bytes, {} segments, {} samples",
@@ -561,9 +558,10 @@ Expected<AberrationTable> AberrationTable::parse(std::span<const std::byte> byte
   }
   const std::uint64_t expect = kPrefixBytes + hbytes + kSegmentBytes * nseg + kSampleBytes * nsamp;
   if (bytes.size() != expect) {
-    return corrupt(fmt::format("file is {} bytes but its header describes {} (truncated or "
-                               "padded)",
-                               bytes.size(), expect));
+    return corrupt(
+        fmt::format("file is {} bytes but its header describes {} (truncated or "
+                    "padded)",
+                    bytes.size(), expect));
   }
   if (XXH3_64bits(bytes.data() + kPrefixBytes, bytes.size() - kPrefixBytes) != hash) {
     return corrupt("content hash mismatch");
@@ -594,8 +592,8 @@ Expected<AberrationTable> AberrationTable::parse(std::span<const std::byte> byte
     i.options.interpolation = j.at("interpolation").get<std::string>() == "linear"
                                   ? Interpolation::kLinear
                                   : Interpolation::kCubic;
-    i.options.sampling = j.at("sampling").get<std::string>() == "uniform" ? Sampling::kUniform
-                                                                          : Sampling::kAdaptive;
+    i.options.sampling =
+        j.at("sampling").get<std::string>() == "uniform" ? Sampling::kUniform : Sampling::kAdaptive;
     i.evaluations = j.at("evaluations").get<std::uint64_t>();
     i.check_points = j.at("check_points").get<std::uint32_t>();
     i.max_error_rad = j.at("max_error_rad").get<double>();
@@ -622,8 +620,8 @@ Expected<AberrationTable> AberrationTable::parse(std::span<const std::byte> byte
     if (status > 2 || s.log_coord > 1) return corrupt(fmt::format("segment {}: bad flags", k));
     s.status = static_cast<RayStatus>(status);
     if (!(s.begin == prev_end && s.end > s.begin && s.end <= kPi)) {
-      return corrupt(fmt::format("segment {}: range [{}, {}] does not continue at {}", k,
-                                 s.begin, s.end, prev_end));
+      return corrupt(fmt::format("segment {}: range [{}, {}] does not continue at {}", k, s.begin,
+                                 s.end, prev_end));
     }
     prev_end = s.end;
     if (static_cast<std::uint64_t>(s.first) + s.count > nsamp ||
@@ -660,8 +658,8 @@ Expected<void> AberrationTable::save(const std::filesystem::path& path) const {
 Expected<AberrationTable> AberrationTable::load(const std::filesystem::path& path) {
   auto data = readFile(path, kMaxFileBytes);
   if (!data) return std::unexpected(data.error());
-  auto t = parse(std::span<const std::byte>(reinterpret_cast<const std::byte*>(data->data()),
-                                            data->size()));
+  auto t = parse(
+      std::span<const std::byte>(reinterpret_cast<const std::byte*>(data->data()), data->size()));
   if (!t) {
     Error e = t.error();
     e.message = fmt::format("{}: {}", path.string(), e.message);

@@ -1,17 +1,16 @@
 #include "relcam/physics/schwarzschild.h"
 
 #include <algorithm>
+#include <boost/math/special_functions/ellint_rf.hpp>
 #include <cmath>
 #include <numbers>
-
-#include <boost/math/special_functions/ellint_rf.hpp>
 
 namespace relcam::physics {
 namespace {
 
-constexpr double kM = 1.0;                       // mass, the unit of length
+constexpr double kM = 1.0;  // mass, the unit of length
 constexpr double kPi = std::numbers::pi;
-const double kBc = 3.0 * std::sqrt(3.0) * kM;    // critical impact parameter 3 sqrt(3) M
+const double kBc = 3.0 * std::sqrt(3.0) * kM;  // critical impact parameter 3 sqrt(3) M
 
 double rf(double x, double y, double z) { return boost::math::ellint_rf(x, y, z); }
 
@@ -203,10 +202,13 @@ Flight Schwarzschild::classify(const PhasePoint& p, const Vec4& dxdl) const {
 }
 
 double Schwarzschild::maxStep(const PhasePoint& p, const Vec4& dxdl) const {
-  // Keep each step under ~0.3 rad of swept angle and under half the radius.
+  // Keep each step under ~0.3 rad of swept angle: 0.3 r near the hole; far out (r >> b) a step
+  // of length h sweeps only ~ b h / r^2, so allow up to 0.3 r^2 / (10 b).
   const double r = p.x[1];
+  const double st = std::sin(p.x[2]);
+  const double b = std::sqrt(p.k[2] * p.k[2] + p.k[3] * p.k[3] / (st * st)) / p.k[0];
   const double speed = std::hypot(dxdl[1], r * dxdl[3], r * dxdl[2]);
-  return 0.3 * r / std::max(speed, 1e-300);
+  return 0.3 * r * std::max(1.0, r / (10.0 * (b + kM))) / std::max(speed, 1e-300);
 }
 
 Vec3 Schwarzschild::lensFramePosition(const Vec4& x) const {

@@ -104,9 +104,15 @@ RayResult traceRay(const Spacetime& st, double theta_obs, const IntegratorConfig
 
   RayResult res;
   switch (fl) {
-    case Flight::kEscaped: res.status = RayStatus::kEscaped; break;
-    case Flight::kCaptured: res.status = RayStatus::kCaptured; break;
-    default: res.status = RayStatus::kTrapped; break;
+    case Flight::kEscaped:
+      res.status = RayStatus::kEscaped;
+      break;
+    case Flight::kCaptured:
+      res.status = RayStatus::kCaptured;
+      break;
+    default:
+      res.status = RayStatus::kTrapped;
+      break;
   }
   res.steps = stats.steps;
   res.rejected = stats.rejected;

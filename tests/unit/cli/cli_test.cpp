@@ -85,7 +85,8 @@ TEST(Cli, IntegratorsAgreeOnTheWarp) {
   const std::string in = "0.3\n1.5707963267948966\n2.5\n";
   auto a = run({"map", "--metric", "alcubierre", "--v", "2", "--integrator", "rkf78"}, in);
   auto b = run({"map", "--metric", "alcubierre", "--v", "2", "--integrator", "dopri5",
-                "--tolerance", "1e-12"}, in);
+                "--tolerance", "1e-12"},
+               in);
   ASSERT_EQ(a.rc, 0) << a.err;
   ASSERT_EQ(b.rc, 0) << b.err;
   EXPECT_THAT(a.out, HasSubstr("1.5707963267948966,1.5707963267948966,0,1"));

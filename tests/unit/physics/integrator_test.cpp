@@ -12,10 +12,10 @@ namespace {
 struct Oscillator {
   using State = std::array<double, 3>;
   double stop = 10.0;
-  void rhs(const State& y, State& dy) const {
-    dy = {y[1], -y[0], 1.0};
+  void rhs(const State& y, State& dy) const { dy = {y[1], -y[0], 1.0}; }
+  double maxStep(const State&, const State&) const {
+    return std::numeric_limits<double>::infinity();
   }
-  double maxStep(const State&, const State&) const { return std::numeric_limits<double>::infinity(); }
   double event(const State& y) const { return y[2] - stop; }
   Flight check(const State& y, const State&) const {
     return y[2] >= stop - 1e-12 ? Flight::kEscaped : Flight::kContinue;
@@ -53,7 +53,9 @@ TEST_P(IntegratorTest, EvaluationsPerStepMatchTheMethod) {
   IntegrationStats st;
   integrate(sys, y, 0.1, cfg, st);
   const unsigned tries = st.steps + st.rejected;
-  const unsigned per = GetParam() == IntegratorKind::kRk4 ? 11 : GetParam() == IntegratorKind::kDopri5 ? 6 : 13;
+  const unsigned per = GetParam() == IntegratorKind::kRk4      ? 11
+                       : GetParam() == IntegratorKind::kDopri5 ? 6
+                                                               : 13;
   // One initial evaluation; the event landing costs one more trial step.
   EXPECT_GE(st.rhs_evals, per * tries);
   EXPECT_LE(st.rhs_evals, per * (tries + 1) + 2);
@@ -74,7 +76,9 @@ TEST_P(IntegratorTest, WorkBudgetFlagsTrapped) {
 INSTANTIATE_TEST_SUITE_P(All, IntegratorTest,
                          ::testing::Values(IntegratorKind::kRk4, IntegratorKind::kDopri5,
                                            IntegratorKind::kRkf78),
-                         [](const auto& param_info) { return std::string(integratorName(param_info.param)); });
+                         [](const auto& param_info) {
+                           return std::string(integratorName(param_info.param));
+                         });
 
 TEST(IntegratorNames, RoundTrip) {
   for (auto k : {IntegratorKind::kRk4, IntegratorKind::kDopri5, IntegratorKind::kRkf78}) {

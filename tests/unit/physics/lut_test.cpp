@@ -18,10 +18,19 @@ std::unique_ptr<AberrationMap> mapOf(MetricKind kind, double p1, double p2 = 0.0
   MetricParams p;
   p.kind = kind;
   switch (kind) {
-    case MetricKind::kMinkowski: p.beta = p1; break;
-    case MetricKind::kSchwarzschild: p.r_obs = p1; break;
-    case MetricKind::kKerr: p.a = p1; p.r_obs = p2; break;
-    case MetricKind::kAlcubierre: p.v = p1; break;
+    case MetricKind::kMinkowski:
+      p.beta = p1;
+      break;
+    case MetricKind::kSchwarzschild:
+      p.r_obs = p1;
+      break;
+    case MetricKind::kKerr:
+      p.a = p1;
+      p.r_obs = p2;
+      break;
+    case MetricKind::kAlcubierre:
+      p.v = p1;
+      break;
   }
   auto m = makeAberrationMap(p);
   EXPECT_TRUE(m) << m.error().message;
@@ -36,12 +45,14 @@ double maxTableError(const AberrationTable& t, const AberrationMap& m, int n, un
   for (int i = 0; i < n; ++i) {
     const double th = u(rng);
     bool near_edge = false;
-    for (const auto& s : t.segments()) near_edge |= std::abs(th - s.end) < 10 * kEdgeGuard && s.end < kPi;
+    for (const auto& s : t.segments())
+      near_edge |= std::abs(th - s.end) < 10 * kEdgeGuard && s.end < kPi;
     if (near_edge) continue;
     const RayResult a = t.eval(th), b = m.eval(th);
     EXPECT_EQ(a.status, b.status) << th;
     if (!b.escaped() || !a.escaped()) continue;
-    worst = std::max({worst, std::abs(a.theta_src - b.theta_src), std::abs(a.delta_phi - b.delta_phi)});
+    worst =
+        std::max({worst, std::abs(a.theta_src - b.theta_src), std::abs(a.delta_phi - b.delta_phi)});
     EXPECT_NEAR(std::log(a.freq_ratio), std::log(b.freq_ratio), 1.5 * kRatioBudget) << th;
   }
   return worst;

@@ -12,8 +12,8 @@ namespace relcam {
 /// Runs a gnuplot script. `script` must not set the terminal or output: this function sets
 /// `set terminal pngcairo size W,H` and the output file. Returns kUnsupported if gnuplot is not
 /// installed.
-Expected<void> plotPng(const std::filesystem::path& png, const std::string& script, int width = 1200,
-                       int height = 600);
+Expected<void> plotPng(const std::filesystem::path& png, const std::string& script,
+                       int width = 1200, int height = 600);
 
 /// Quotes a string for a gnuplot single-quoted literal.
 std::string gnuplotQuote(const std::string& s);

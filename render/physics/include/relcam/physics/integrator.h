@@ -17,12 +17,11 @@
 
 #include <algorithm>
 #include <array>
+#include <boost/numeric/odeint/stepper/runge_kutta_fehlberg78.hpp>
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <string_view>
-
-#include <boost/numeric/odeint/stepper/runge_kutta_fehlberg78.hpp>
 
 #include "relcam/common/error.h"
 #include "relcam/physics/spacetime.h"
@@ -36,8 +35,8 @@ enum class IntegratorKind { kRk4, kDopri5, kRkf78 };
 
 struct IntegratorConfig {
   IntegratorKind kind = IntegratorKind::kRkf78;
-  double rtol = 1e-11;  ///< relative local error tolerance per step
-  double atol = 1e-11;  ///< absolute local error tolerance per step
+  double rtol = 1e-11;               ///< relative local error tolerance per step
+  double atol = 1e-11;               ///< absolute local error tolerance per step
   std::uint32_t max_steps = 200000;  ///< work budget: beyond it the ray is flagged trapped
   double max_affine = 1e15;  ///< affine-parameter budget (a backstop; max_steps bounds the work)
 };
@@ -153,9 +152,12 @@ void trialStep(IntegratorKind kind, Sys& sys, const State<N>& y0, const State<N>
 
 inline int errorOrder(IntegratorKind kind) {
   switch (kind) {
-    case IntegratorKind::kRk4: return 4;
-    case IntegratorKind::kDopri5: return 4;
-    case IntegratorKind::kRkf78: return 7;
+    case IntegratorKind::kRk4:
+      return 4;
+    case IntegratorKind::kDopri5:
+      return 4;
+    case IntegratorKind::kRkf78:
+      return 7;
   }
   return 4;
 }

@@ -60,6 +60,7 @@ class KerrAxis final : public Spacetime {
   double r_plus_;
   double r_photon_;
   double r_m_;
+  double b_max_ = 0.0;  ///< largest impact parameter of any pixel
 };
 
 }  // namespace relcam::physics

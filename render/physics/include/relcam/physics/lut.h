@@ -53,7 +53,7 @@ struct LutBuildOptions {
 struct LutSegment {
   double begin = 0.0, end = 0.0;  ///< theta_obs range, rad
   RayStatus status = RayStatus::kEscaped;
-  std::uint8_t log_coord = 0;  ///< 1: x = -ln(end - theta_obs)
+  std::uint8_t log_coord = 0;          ///< 1: x = -ln(end - theta_obs)
   std::uint32_t first = 0, count = 0;  ///< samples of an escaped segment
 };
 
@@ -66,15 +66,15 @@ struct LutSample {
 /// What the builder records about itself (the file header).
 struct LutInfo {
   MetricParams params;
-  std::string method;     ///< closed-form, rk4, dopri5, rkf78
-  double tolerance = 0;   ///< integrator tolerance
+  std::string method;    ///< closed-form, rk4, dopri5, rkf78
+  double tolerance = 0;  ///< integrator tolerance
   LutBuildOptions options;
   std::uint64_t evaluations = 0;  ///< map evaluations spent (build + check)
   std::uint32_t check_points = 0;
-  double max_error_rad = 0;       ///< achieved max |error| at the check points
-  double max_ratio_error = 0;     ///< achieved max |error| of ln(ratio)
+  double max_error_rad = 0;    ///< achieved max |error| at the check points
+  double max_ratio_error = 0;  ///< achieved max |error| of ln(ratio)
   double build_ms = 0;
-  std::string param_hash;         ///< cache key: hash of metric, parameters, method, budget
+  std::string param_hash;  ///< cache key: hash of metric, parameters, method, budget
   std::string created_utc;
 };
 

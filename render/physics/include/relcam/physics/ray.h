@@ -32,7 +32,7 @@ struct RayResult {
   double delta_phi = kNaN;   ///< radians
   double freq_ratio = kNaN;  ///< nu_obs / nu_src, dimensionless
   RayStatus status = RayStatus::kTrapped;
-  double slope = kNaN;       ///< dtheta_src/dtheta_obs where the producer knows it (tables)
+  double slope = kNaN;  ///< dtheta_src/dtheta_obs where the producer knows it (tables)
 
   // Diagnostics of the numerical path (zero for closed forms).
   std::uint32_t steps = 0;         ///< accepted integrator steps

@@ -33,7 +33,7 @@ class MeridianTracker {
 };
 
 /// Traces one ray; phi_pix is the pixel azimuth (0 for the axisymmetric maps).
-[[nodiscard]] RayResult traceRay(const Spacetime& st, double theta_obs,
-                                 const IntegratorConfig& cfg, double phi_pix = 0.0);
+[[nodiscard]] RayResult traceRay(const Spacetime& st, double theta_obs, const IntegratorConfig& cfg,
+                                 double phi_pix = 0.0);
 
 }  // namespace relcam::physics
