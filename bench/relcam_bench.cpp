@@ -113,14 +113,19 @@ int main(int argc, char** argv) {
   for (const Case& c : cases()) {
     const auto th = rays(c.p, nrays);
     // Reference values.
+    // Reference: the closed form, else the reduced ODE with Dormand-Prince at 1e-14 (checked
+    // against the general Kerr-Schild / ADM tracer in the accuracy tests).
     auto ref_map = c.closed ? makeAberrationMap(c.p, MapMethod::kClosedForm)
-                            : makeAberrationMap(c.p, MapMethod::kRkf78, 1e-13);
+                            : makeAberrationMap(c.p, MapMethod::kDopri5, 1e-14);
     std::vector<RayResult> ref;
     for (double t : th) ref.push_back((*ref_map)->eval(t));
     std::vector<std::pair<std::string, double>> methods;
     if (c.closed) methods.push_back({"closed-form", 1e-12});
     for (const char* m : {"rk4", "dopri5", "rkf78"}) {
       for (double tol : tols) methods.push_back({m, tol});
+    }
+    if (!c.closed) {  // the general 8-variable tracer, for comparison
+      for (double tol : tols) methods.push_back({"geodesic-rkf78", tol});
     }
     for (const auto& [mname, tol] : methods) {
       auto map = makeAberrationMap(c.p, *parseMapMethod(mname), tol);
@@ -214,8 +219,9 @@ int main(int argc, char** argv) {
     script += fmt::format(
         "set title '{}'\nset xlabel 'max error (rad)'\nset ylabel 'us per ray'\nplot ", c.name);
     bool first = true;
-    for (const char* m : {"closed-form", "rk4", "dopri5", "rkf78"}) {
+    for (const char* m : {"closed-form", "rk4", "dopri5", "rkf78", "geodesic-rkf78"}) {
       if (!c.closed && std::string(m) == "closed-form") continue;
+      if (c.closed && std::string(m) == "geodesic-rkf78") continue;
       if (!first) script += ", ";
       first = false;
       script += fmt::format(

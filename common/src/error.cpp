@@ -6,18 +6,12 @@ namespace relcam {
 
 const char* errorCodeName(ErrorCode code) {
   switch (code) {
-    case ErrorCode::kInvalidArgument:
-      return "invalid argument";
-    case ErrorCode::kParse:
-      return "parse error";
-    case ErrorCode::kIo:
-      return "I/O error";
-    case ErrorCode::kCorrupt:
-      return "corrupt file";
-    case ErrorCode::kUnsupported:
-      return "unsupported";
-    case ErrorCode::kNumerical:
-      return "numerical failure";
+    case ErrorCode::kInvalidArgument: return "invalid argument";
+    case ErrorCode::kParse: return "parse error";
+    case ErrorCode::kIo: return "I/O error";
+    case ErrorCode::kCorrupt: return "corrupt file";
+    case ErrorCode::kUnsupported: return "unsupported";
+    case ErrorCode::kNumerical: return "numerical failure";
   }
   return "error";
 }

@@ -51,8 +51,11 @@ struct MetricOptions {
                    "integrator local tolerance (rtol = atol) and read-off target, rad "
                    "(default 1e-11)");
     app.add_option("--integrator", integrator,
-                   "auto | closed-form | rk4 | dopri5 | rkf78 (auto: closed form where one "
-                   "exists, else rkf78)");
+                   "auto | closed-form | rk4 | dopri5 | rkf78 | geodesic-rk4 | geodesic-dopri5 | "
+                   "geodesic-rkf78. auto: closed form (minkowski, schwarzschild), else the "
+                   "metric's reduced ODE (kerr: Mino time, dopri5; alcubierre: planar, rkf78); "
+                   "rk4/dopri5/rkf78 pick the integrator of that path; geodesic-* integrate the "
+                   "general 8-variable Hamiltonian through the Spacetime interface");
   }
 
   Expected<MetricParams> params() const {

@@ -4,7 +4,9 @@ add_library(relcam_physics
   src/minkowski.cpp
   src/schwarzschild.cpp
   src/kerr.cpp
+  src/kerr_mino.cpp
   src/alcubierre.cpp
+  src/alcubierre_plane.cpp
   src/tracer.cpp
   src/aberration.cpp
   src/lut.cpp

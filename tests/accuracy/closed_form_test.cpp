@@ -121,6 +121,50 @@ TEST(Kerr, ZeroSpinEqualsSchwarzschild) {
   }
 }
 
+TEST(Kerr, MinoPathMatchesKerrSchildTracer) {
+  // Two independent formulations: Mino time in u = 1/r (reduced) and Cartesian Kerr-Schild.
+  for (double a : {0.5, 0.998, -0.9}) {
+    KerrAxis ks(a, 3.0, 1e-12);
+    KerrMino mino(a, 3.0);
+    const double tc = kerrCriticalAngle(a, 3.0);
+    for (double frac : {0.0, 0.05, 0.3, 0.7, 0.95, 0.999}) {
+      const double th = frac * tc;
+      const RayResult p = traceRay(ks, th, tight());
+      const RayResult q = mino.eval(th, tight(IntegratorKind::kDopri5, 1e-13));
+      ASSERT_TRUE(p.escaped() && q.escaped()) << a << " " << th;
+      const double tol = 1e-10 + 1e-11 / (tc - th);
+      EXPECT_NEAR(p.theta_src, q.theta_src, tol) << a << " " << th;
+      EXPECT_NEAR(p.delta_phi, q.delta_phi, tol) << a << " " << th;
+      EXPECT_DOUBLE_EQ(p.freq_ratio, q.freq_ratio);
+      EXPECT_LT(q.hamiltonian_drift, 1e-10);
+    }
+    EXPECT_EQ(mino.eval(std::nextafter(tc, 4.0) + 1e-9, tight()).status, RayStatus::kCaptured);
+  }
+  // a = 0: the Mino path is exactly the Schwarzschild problem.
+  KerrMino m0(0.0, 10.0);
+  for (double th : {0.2, 1.0, 2.0, 2.6}) {
+    EXPECT_NEAR(m0.eval(th, tight(IntegratorKind::kDopri5, 1e-13)).theta_src,
+                schwarzschildExactMap(th, 10.0).theta_src, 1e-11);
+  }
+}
+
+TEST(Alcubierre, PlanarPathMatchesGeneralTracer) {
+  for (double v : {0.8, 2.0, 5.0}) {
+    for (double sigma : {8.0, 64.0}) {
+      Alcubierre g(v, sigma, 1.0, 1e-12);
+      AlcubierrePlane p(v, sigma, 1.0, 1e-12);
+      for (double th : {0.0, 0.4, 1.2, 1.9, 2.4, 2.9}) {
+        const RayResult a = traceRay(g, th, tight());
+        const RayResult b = p.eval(th, tight());
+        ASSERT_EQ(a.status, b.status) << v << " " << sigma << " " << th;
+        if (!a.escaped()) continue;
+        EXPECT_NEAR(a.theta_src, b.theta_src, 1e-11) << v << " " << sigma << " " << th;
+        EXPECT_NEAR(a.freq_ratio, b.freq_ratio, 1e-10 * a.freq_ratio);
+      }
+    }
+  }
+}
+
 TEST(Alcubierre, ZeroSpeedIsIdentity) {
   Alcubierre w(0.0, 8.0, 1.0);
   for (double th = 0.0; th <= kPi; th += 0.1) {

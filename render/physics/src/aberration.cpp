@@ -12,28 +12,27 @@ namespace relcam::physics {
 
 std::string_view mapMethodName(MapMethod m) {
   switch (m) {
-    case MapMethod::kAuto:
-      return "auto";
-    case MapMethod::kClosedForm:
-      return "closed-form";
-    case MapMethod::kRk4:
-      return "rk4";
-    case MapMethod::kDopri5:
-      return "dopri5";
-    case MapMethod::kRkf78:
-      return "rkf78";
+    case MapMethod::kAuto: return "auto";
+    case MapMethod::kClosedForm: return "closed-form";
+    case MapMethod::kRk4: return "rk4";
+    case MapMethod::kDopri5: return "dopri5";
+    case MapMethod::kRkf78: return "rkf78";
+    case MapMethod::kGeodesicRk4: return "geodesic-rk4";
+    case MapMethod::kGeodesicDopri5: return "geodesic-dopri5";
+    case MapMethod::kGeodesicRkf78: return "geodesic-rkf78";
   }
   return "auto";
 }
 
 Expected<MapMethod> parseMapMethod(std::string_view name) {
-  for (MapMethod m : {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4, MapMethod::kDopri5,
-                      MapMethod::kRkf78}) {
+  for (MapMethod m : {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4,
+                      MapMethod::kDopri5, MapMethod::kRkf78, MapMethod::kGeodesicRk4,
+                      MapMethod::kGeodesicDopri5, MapMethod::kGeodesicRkf78}) {
     if (name == mapMethodName(m)) return m;
   }
   return fail(ErrorCode::kInvalidArgument,
-              fmt::format("unknown integrator '{}' (expected auto, closed-form, rk4, dopri5 or "
-                          "rkf78)",
+              fmt::format("unknown integrator '{}' (expected auto, closed-form, rk4, dopri5, "
+                          "rkf78, geodesic-rk4, geodesic-dopri5 or geodesic-rkf78)",
                           name));
 }
 
@@ -64,6 +63,49 @@ class SchwarzschildClosedForm final : public AberrationMap {
   [[nodiscard]] std::string method() const override { return "closed-form"; }
 };
 
+IntegratorConfig configFor(IntegratorKind k, double tol) {
+  IntegratorConfig c;
+  c.kind = k;
+  c.rtol = tol;
+  c.atol = tol;
+  return c;
+}
+
+class KerrMinoMap final : public AberrationMap {
+ public:
+  KerrMinoMap(const MetricParams& p, double tol, IntegratorKind k)
+      : AberrationMap(p, tol), mino_(p.a, p.r_obs), cfg_(configFor(k, tol)) {}
+  [[nodiscard]] RayResult eval(double theta_obs) const override {
+    return mino_.eval(theta_obs, cfg_);
+  }
+  [[nodiscard]] std::optional<double> criticalAngle() const override {
+    return kerrCriticalAngle(params().a, params().r_obs);
+  }
+  [[nodiscard]] std::string method() const override {
+    return std::string(integratorName(cfg_.kind));
+  }
+
+ private:
+  KerrMino mino_;
+  IntegratorConfig cfg_;
+};
+
+class WarpPlaneMap final : public AberrationMap {
+ public:
+  WarpPlaneMap(const MetricParams& p, double tol, IntegratorKind k)
+      : AberrationMap(p, tol), plane_(p.v, p.sigma, p.radius, tol), cfg_(configFor(k, tol)) {}
+  [[nodiscard]] RayResult eval(double theta_obs) const override {
+    return plane_.eval(theta_obs, cfg_);
+  }
+  [[nodiscard]] std::string method() const override {
+    return std::string(integratorName(cfg_.kind));
+  }
+
+ private:
+  AlcubierrePlane plane_;
+  IntegratorConfig cfg_;
+};
+
 class TracedMap final : public AberrationMap {
  public:
   TracedMap(const MetricParams& p, double tol, std::unique_ptr<Spacetime> st, IntegratorKind k)
@@ -79,7 +121,7 @@ class TracedMap final : public AberrationMap {
     return st_->criticalAngle();
   }
   [[nodiscard]] std::string method() const override {
-    return std::string(integratorName(cfg_.kind));
+    return "geodesic-" + std::string(integratorName(cfg_.kind));
   }
 
  private:
@@ -89,14 +131,10 @@ class TracedMap final : public AberrationMap {
 
 std::unique_ptr<Spacetime> makeSpacetime(const MetricParams& p, double tol) {
   switch (p.kind) {
-    case MetricKind::kMinkowski:
-      return std::make_unique<BoostedMinkowski>(p.beta);
-    case MetricKind::kSchwarzschild:
-      return std::make_unique<Schwarzschild>(p.r_obs, tol);
-    case MetricKind::kKerr:
-      return std::make_unique<KerrAxis>(p.a, p.r_obs, tol);
-    case MetricKind::kAlcubierre:
-      return std::make_unique<Alcubierre>(p.v, p.sigma, p.radius, tol);
+    case MetricKind::kMinkowski: return std::make_unique<BoostedMinkowski>(p.beta);
+    case MetricKind::kSchwarzschild: return std::make_unique<Schwarzschild>(p.r_obs, tol);
+    case MetricKind::kKerr: return std::make_unique<KerrAxis>(p.a, p.r_obs, tol);
+    case MetricKind::kAlcubierre: return std::make_unique<Alcubierre>(p.v, p.sigma, p.radius, tol);
   }
   return nullptr;
 }
@@ -125,9 +163,27 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
       return std::make_unique<SchwarzschildClosedForm>(params, tolerance);
     }
   }
-  IntegratorKind kind = IntegratorKind::kRkf78;
-  if (method == MapMethod::kRk4) kind = IntegratorKind::kRk4;
-  if (method == MapMethod::kDopri5) kind = IntegratorKind::kDopri5;
+  // Default integrators of the reduced paths, chosen by bench/REPORT.md: Dormand-Prince for
+  // Kerr (Fehlberg's error estimate misses the pure-quadrature twist phi_BL), Fehlberg for the
+  // warp.
+  IntegratorKind kind =
+      params.kind == MetricKind::kKerr ? IntegratorKind::kDopri5 : IntegratorKind::kRkf78;
+  bool general = false;
+  switch (method) {
+    case MapMethod::kRk4: kind = IntegratorKind::kRk4; break;
+    case MapMethod::kDopri5: kind = IntegratorKind::kDopri5; break;
+    case MapMethod::kRkf78: kind = IntegratorKind::kRkf78; break;
+    case MapMethod::kGeodesicRk4: kind = IntegratorKind::kRk4; general = true; break;
+    case MapMethod::kGeodesicDopri5: kind = IntegratorKind::kDopri5; general = true; break;
+    case MapMethod::kGeodesicRkf78: kind = IntegratorKind::kRkf78; general = true; break;
+    default: break;
+  }
+  if (!general && params.kind == MetricKind::kKerr) {
+    return std::make_unique<KerrMinoMap>(params, tolerance, kind);
+  }
+  if (!general && params.kind == MetricKind::kAlcubierre) {
+    return std::make_unique<WarpPlaneMap>(params, tolerance, kind);
+  }
   return std::make_unique<TracedMap>(params, tolerance, makeSpacetime(params, tolerance), kind);
 }
 

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "relcam/physics/norm.h"
+
 namespace relcam::physics {
 namespace {
 
@@ -31,7 +33,7 @@ void Alcubierre::shape(double r, double& f, double& fp) const {
 }
 
 void Alcubierre::metric(const Vec4& x, Mat4& g) const {
-  const double r = std::hypot(x[1], x[2], x[3]);
+  const double r = norm3(x[1], x[2], x[3]);
   double f, fp;
   shape(r, f, fp);
   const double w = v_ * (1.0 - f);
@@ -42,7 +44,7 @@ void Alcubierre::metric(const Vec4& x, Mat4& g) const {
 }
 
 void Alcubierre::inverseMetric(const Vec4& x, Mat4& ginv, std::array<Mat4, 4>* dginv) const {
-  const double r = std::hypot(x[1], x[2], x[3]);
+  const double r = norm3(x[1], x[2], x[3]);
   double f, fp;
   shape(r, f, fp);
   const double w = v_ * (1.0 - f);
@@ -63,7 +65,7 @@ void Alcubierre::inverseMetric(const Vec4& x, Mat4& ginv, std::array<Mat4, 4>* d
 }
 
 void Alcubierre::hamiltonianGradient(const Vec4& x, const Vec4& k, Vec4& dHdx, Vec4& dHdk) const {
-  const double r = std::hypot(x[1], x[2], x[3]);
+  const double r = norm3(x[1], x[2], x[3]);
   double f, fp;
   shape(r, f, fp);
   const double w = v_ * (1.0 - f);
@@ -103,7 +105,7 @@ PhasePoint Alcubierre::launch(double theta_obs, double phi_pix) const {
 }
 
 Flight Alcubierre::classify(const PhasePoint& p, const Vec4& dxdl) const {
-  const double r = std::hypot(p.x[1], p.x[2], p.x[3]);
+  const double r = norm3(p.x[1], p.x[2], p.x[3]);
   double f, fp;
   shape(r, f, fp);
   const double E = p.k[0] - v_ * (1.0 - f) * p.k[1];
@@ -116,18 +118,18 @@ Flight Alcubierre::classify(const PhasePoint& p, const Vec4& dxdl) const {
 double Alcubierre::maxStep(const PhasePoint& p, const Vec4& dxdl) const {
   // Spatial step <= 0.5/sigma inside the wall, and never long enough to jump into it from
   // outside: max(0.5/sigma, |r - R| - 3/sigma).
-  const double r = std::hypot(p.x[1], p.x[2], p.x[3]);
+  const double r = norm3(p.x[1], p.x[2], p.x[3]);
   const double cap = std::max(0.5 / sigma_, std::abs(r - radius_) - 3.0 / sigma_);
-  const double speed = std::hypot(dxdl[1], dxdl[2], dxdl[3]);
+  const double speed = norm3(dxdl[1], dxdl[2], dxdl[3]);
   return cap / std::max(speed, 1e-300);
 }
 
 double Alcubierre::escapeEvent(const PhasePoint& p) const {
-  return std::hypot(p.x[1], p.x[2], p.x[3]) - r_esc_;
+  return norm3(p.x[1], p.x[2], p.x[3]) - r_esc_;
 }
 
 Asymptote Alcubierre::asymptote(const PhasePoint& p) const {
-  const double n = std::hypot(p.k[1], p.k[2], p.k[3]);
+  const double n = norm3(p.k[1], p.k[2], p.k[3]);
   Asymptote a;
   a.s = {p.k[2] / n, p.k[3] / n, p.k[1] / n};
   a.freq_ratio = 1.0 / (p.k[0] - v_ * p.k[1]);  // k_t in the star frame is k_t - v k_xi

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "relcam/physics/norm.h"
+
 namespace relcam::physics {
 namespace {
 constexpr double kM = 1.0;
@@ -186,7 +188,7 @@ Flight KerrAxis::classify(const PhasePoint& p, const Vec4& dxdl) const {
 double KerrAxis::maxStep(const PhasePoint& p, const Vec4& dxdl) const {
   // As for Schwarzschild: 0.3 r near the hole, up to 0.3 r^2 / (10 b_max) far out.
   const double r = ksRadius(p.x[1], p.x[2], p.x[3]);
-  const double speed = std::hypot(dxdl[1], dxdl[2], dxdl[3]);
+  const double speed = norm3(dxdl[1], dxdl[2], dxdl[3]);
   return 0.3 * r * std::max(1.0, r / (10.0 * (b_max_ + kM))) / std::max(speed, 1e-300);
 }
 
@@ -195,7 +197,7 @@ double KerrAxis::escapeEvent(const PhasePoint& p) const {
 }
 
 Asymptote KerrAxis::asymptote(const PhasePoint& p) const {
-  const double n = std::hypot(p.k[1], p.k[2], p.k[3]);
+  const double n = norm3(p.k[1], p.k[2], p.k[3]);
   Asymptote as;
   as.s = {p.k[1] / n, p.k[2] / n, p.k[3] / n};
   as.freq_ratio = 1.0 / p.k[0];

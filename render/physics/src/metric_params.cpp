@@ -11,14 +11,10 @@ namespace relcam::physics {
 
 std::string_view metricKindName(MetricKind k) {
   switch (k) {
-    case MetricKind::kMinkowski:
-      return "minkowski";
-    case MetricKind::kSchwarzschild:
-      return "schwarzschild";
-    case MetricKind::kKerr:
-      return "kerr";
-    case MetricKind::kAlcubierre:
-      return "alcubierre";
+    case MetricKind::kMinkowski: return "minkowski";
+    case MetricKind::kSchwarzschild: return "schwarzschild";
+    case MetricKind::kKerr: return "kerr";
+    case MetricKind::kAlcubierre: return "alcubierre";
   }
   return "minkowski";
 }
@@ -68,12 +64,9 @@ Expected<void> MetricParams::validate() const {
 
 std::string MetricParams::describe() const {
   switch (kind) {
-    case MetricKind::kMinkowski:
-      return fmt::format("minkowski beta={:.17g}", beta);
-    case MetricKind::kSchwarzschild:
-      return fmt::format("schwarzschild r_obs={:.17g}", r_obs);
-    case MetricKind::kKerr:
-      return fmt::format("kerr a={:.17g} r_obs={:.17g}", a, r_obs);
+    case MetricKind::kMinkowski: return fmt::format("minkowski beta={:.17g}", beta);
+    case MetricKind::kSchwarzschild: return fmt::format("schwarzschild r_obs={:.17g}", r_obs);
+    case MetricKind::kKerr: return fmt::format("kerr a={:.17g} r_obs={:.17g}", a, r_obs);
     case MetricKind::kAlcubierre:
       return fmt::format("alcubierre v={:.17g} sigma={:.17g} radius={:.17g}", v, sigma, radius);
   }
@@ -82,12 +75,9 @@ std::string MetricParams::describe() const {
 
 std::string_view integratorName(IntegratorKind k) {
   switch (k) {
-    case IntegratorKind::kRk4:
-      return "rk4";
-    case IntegratorKind::kDopri5:
-      return "dopri5";
-    case IntegratorKind::kRkf78:
-      return "rkf78";
+    case IntegratorKind::kRk4: return "rk4";
+    case IntegratorKind::kDopri5: return "dopri5";
+    case IntegratorKind::kRkf78: return "rkf78";
   }
   return "rkf78";
 }

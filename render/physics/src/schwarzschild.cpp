@@ -5,6 +5,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "relcam/physics/norm.h"
+
 namespace relcam::physics {
 namespace {
 
@@ -207,7 +209,7 @@ double Schwarzschild::maxStep(const PhasePoint& p, const Vec4& dxdl) const {
   const double r = p.x[1];
   const double st = std::sin(p.x[2]);
   const double b = std::sqrt(p.k[2] * p.k[2] + p.k[3] * p.k[3] / (st * st)) / p.k[0];
-  const double speed = std::hypot(dxdl[1], r * dxdl[3], r * dxdl[2]);
+  const double speed = norm3(dxdl[1], r * dxdl[3], r * dxdl[2]);
   return 0.3 * r * std::max(1.0, r / (10.0 * (b + kM))) / std::max(speed, 1e-300);
 }
 

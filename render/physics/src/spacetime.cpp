@@ -9,12 +9,9 @@ namespace relcam::physics {
 
 std::string_view rayStatusName(RayStatus s) {
   switch (s) {
-    case RayStatus::kEscaped:
-      return "escaped";
-    case RayStatus::kCaptured:
-      return "captured";
-    case RayStatus::kTrapped:
-      return "trapped";
+    case RayStatus::kEscaped: return "escaped";
+    case RayStatus::kCaptured: return "captured";
+    case RayStatus::kTrapped: return "trapped";
   }
   return "trapped";
 }

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "relcam/physics/norm.h"
+
 namespace relcam::physics {
 namespace {
 
@@ -14,7 +16,7 @@ double wrapPi(double a) { return a - kTwoPi * std::floor((a + kPi) / kTwoPi); }
 
 /// Signed angle and half-plane of (q1, q2, qa) relative to half-plane azimuth psi.
 void signedPolar(const Vec3& q, double psi, double& raw, double& new_psi) {
-  const double rho = std::hypot(q[0], q[1]);
+  const double rho = norm2(q[0], q[1]);
   if (rho <= 1e-14 * std::abs(q[2])) {
     new_psi = psi;
     raw = q[2] >= 0.0 ? 0.0 : kPi;
@@ -104,15 +106,9 @@ RayResult traceRay(const Spacetime& st, double theta_obs, const IntegratorConfig
 
   RayResult res;
   switch (fl) {
-    case Flight::kEscaped:
-      res.status = RayStatus::kEscaped;
-      break;
-    case Flight::kCaptured:
-      res.status = RayStatus::kCaptured;
-      break;
-    default:
-      res.status = RayStatus::kTrapped;
-      break;
+    case Flight::kEscaped: res.status = RayStatus::kEscaped; break;
+    case Flight::kCaptured: res.status = RayStatus::kCaptured; break;
+    default: res.status = RayStatus::kTrapped; break;
   }
   res.steps = stats.steps;
   res.rejected = stats.rejected;
@@ -125,7 +121,7 @@ RayResult traceRay(const Spacetime& st, double theta_obs, const IntegratorConfig
   const Asymptote as = st.asymptote(p);
   res.freq_ratio = as.freq_ratio;
   if (!st.windsAroundLens()) {
-    res.theta_src = std::atan2(std::hypot(as.s[0], as.s[1]), as.s[2]);
+    res.theta_src = std::atan2(norm2(as.s[0], as.s[1]), as.s[2]);
     res.delta_phi = 0.0;  // no twist without rotation
   } else if (as.position_based) {
     res.theta_src = sys.tracker().polar() + as.theta_offset;

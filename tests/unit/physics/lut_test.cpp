@@ -18,19 +18,13 @@ std::unique_ptr<AberrationMap> mapOf(MetricKind kind, double p1, double p2 = 0.0
   MetricParams p;
   p.kind = kind;
   switch (kind) {
-    case MetricKind::kMinkowski:
-      p.beta = p1;
-      break;
-    case MetricKind::kSchwarzschild:
-      p.r_obs = p1;
-      break;
+    case MetricKind::kMinkowski: p.beta = p1; break;
+    case MetricKind::kSchwarzschild: p.r_obs = p1; break;
     case MetricKind::kKerr:
       p.a = p1;
       p.r_obs = p2;
       break;
-    case MetricKind::kAlcubierre:
-      p.v = p1;
-      break;
+    case MetricKind::kAlcubierre: p.v = p1; break;
   }
   auto m = makeAberrationMap(p);
   EXPECT_TRUE(m) << m.error().message;

@@ -1,8 +1,10 @@
 #pragma once
 // The generalized aberration map g(theta_obs) for one metric and observer, by the cheapest
 // method that meets the requested tolerance: a closed form where physics.md gives one
-// (special relativity; Schwarzschild through Carlson's R_F), otherwise the general tracer.
-// The tracer stays available for every metric as the independent check.
+// (special relativity; Schwarzschild through Carlson's R_F), otherwise the metric's reduced ODE
+// (Kerr: Mino time in u = 1/r; warp: the 4-variable planar system). The general 8-variable
+// Hamiltonian tracer through the Spacetime interface stays available for every metric
+// (geodesic-*) as the independent check.
 
 #include <memory>
 #include <optional>
@@ -17,15 +19,18 @@
 namespace relcam::physics {
 
 enum class MapMethod {
-  kAuto,        ///< closed form where one exists, else the default integrator
-  kClosedForm,  ///< closed form only (an error for metrics without one)
-  kRk4,         ///< tracer with RK4 + step doubling (the paper's method)
-  kDopri5,      ///< tracer with Dormand-Prince 5(4)
-  kRkf78,       ///< tracer with Fehlberg 7(8)
+  kAuto,            ///< closed form where one exists, else the reduced ODE with its best integrator
+  kClosedForm,      ///< closed form only (an error for metrics without one)
+  kRk4,             ///< reduced ODE (general tracer where none) with RK4 + step doubling
+  kDopri5,          ///< reduced ODE (general tracer where none) with Dormand-Prince 5(4)
+  kRkf78,           ///< reduced ODE (general tracer where none) with Fehlberg 7(8)
+  kGeodesicRk4,     ///< general 8-variable Hamiltonian tracer, RK4 + step doubling
+  kGeodesicDopri5,  ///< general tracer, Dormand-Prince 5(4)
+  kGeodesicRkf78,   ///< general tracer, Fehlberg 7(8)
 };
 
 [[nodiscard]] std::string_view mapMethodName(MapMethod m);
-/// Accepts auto, closed-form, rk4, dopri5, rkf78.
+/// Accepts auto, closed-form, rk4, dopri5, rkf78, geodesic-rk4, geodesic-dopri5, geodesic-rkf78.
 [[nodiscard]] Expected<MapMethod> parseMapMethod(std::string_view name);
 
 class AberrationMap {

@@ -53,3 +53,21 @@ class Alcubierre final : public Spacetime {
 };
 
 }  // namespace relcam::physics
+
+#include "relcam/physics/integrator.h"
+
+namespace relcam::physics {
+
+/// The reduced path for the warp: every ray stays in the plane (a, n), so the state is
+/// (xi, y, k_xi, k_y) with k_t = 1, under the same Hamiltonian, step cap, straight-line start,
+/// trap and escape rules as Alcubierre (which stays the general path and the check).
+class AlcubierrePlane {
+ public:
+  AlcubierrePlane(double v, double sigma, double radius, double tolerance = 1e-12);
+  [[nodiscard]] RayResult eval(double theta_obs, const IntegratorConfig& cfg) const;
+
+ private:
+  double v_, sigma_, radius_, tanh_sr_, r_esc_;
+};
+
+}  // namespace relcam::physics

@@ -152,12 +152,9 @@ void trialStep(IntegratorKind kind, Sys& sys, const State<N>& y0, const State<N>
 
 inline int errorOrder(IntegratorKind kind) {
   switch (kind) {
-    case IntegratorKind::kRk4:
-      return 4;
-    case IntegratorKind::kDopri5:
-      return 4;
-    case IntegratorKind::kRkf78:
-      return 7;
+    case IntegratorKind::kRk4: return 4;
+    case IntegratorKind::kDopri5: return 4;
+    case IntegratorKind::kRkf78: return 7;
   }
   return 4;
 }

@@ -64,3 +64,28 @@ class KerrAxis final : public Spacetime {
 };
 
 }  // namespace relcam::physics
+
+#include "relcam/physics/integrator.h"
+
+namespace relcam::physics {
+
+/// The reduced path for the on-axis Kerr observer (physics.md section 3, cure (i)): Mino time
+/// tau with u = 1/r and the signed polar angle v of the rotating meridional plane, in
+/// second-order form
+///   u'' = S'(u)/2,  S(u) = (1 + a^2 u^2)^2 - K u^2 (1 - 2Mu + a^2 u^2),
+///   v'' = -a^2 sin v cos v,  phi_BL' = -2 M a u / (1 - 2Mu + a^2 u^2),
+/// with u(0) = 1/r_o, u'(0) = -u_o^2 (r_o^2 + a^2) cos(theta_obs), v(0) = 0,
+/// v'(0) = sqrt(K), K = (r_o^2 + a^2)^2 sin^2(theta_obs) / Delta_o (k_t = 1). No turning-point
+/// logic, no axis singularity, and r = infinity is the regular point u = 0, where the
+/// integrator lands exactly: theta_src = v there (no cut-off radius, no tail), and
+/// delta_phi = phi_BL - h(r_o) in the Kerr-Schild frame.
+class KerrMino {
+ public:
+  KerrMino(double a, double r_obs);
+  [[nodiscard]] RayResult eval(double theta_obs, const IntegratorConfig& cfg) const;
+
+ private:
+  double a_, r_obs_, u_photon_, u_plus_, twist_offset_, ratio_;
+};
+
+}  // namespace relcam::physics
