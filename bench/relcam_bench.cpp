@@ -162,8 +162,10 @@ int main(int argc, char** argv) {
       "metric,budget_px,budget_rad,sampling,interpolation,samples,evaluations,build_ms,max_error_"
       "rad\n";
   for (const Case& c : cases()) {
-    auto map = makeAberrationMap(c.p);
     for (double px : budgets_px) {
+      // As `relcam lut` does: the integrator tolerance follows from the budget.
+      auto map = makeAberrationMap(c.p, MapMethod::kAuto,
+                                   toleranceForBudget(pixelBudgetToRadians(px, 60, 1920)));
       for (Sampling s : {Sampling::kUniform, Sampling::kAdaptive}) {
         // The fast form (CI smoke run) skips uniform tables of traced metrics: seconds each.
         if (fast && s == Sampling::kUniform && !c.closed) continue;
@@ -244,8 +246,10 @@ int main(int argc, char** argv) {
   rep += fmt::format(
       "Rays per metric: {} over the escaping domain (black holes up to theta_c (1 - 1e-3)); "
       "time per ray is the median of {} repeats. Errors are max |theta_src| or |delta_phi| "
-      "deviations from the closed form (Minkowski, Schwarzschild) or from RKF78 at 1e-13 "
-      "(Kerr, Alcubierre).\n\n",
+      "deviations from the closed form (Minkowski, Schwarzschild) or from the reduced ODE with "
+      "Dormand-Prince at 1e-14 (Kerr, Alcubierre). rk4/dopri5/rkf78 integrate the reduced ODE "
+      "for Kerr (Mino time) and the warp (planar), the general tracer for Minkowski and "
+      "Schwarzschild; geodesic-rkf78 is the general 8-variable tracer.\n\n",
       nrays, repeats);
   rep +=
       "## Integrators\n\n| metric | method | tolerance | us/ray | rhs/ray | max error (rad) "

@@ -33,7 +33,7 @@ struct MetricOptions {
   double tolerance = physics::kDefaultTolerance;
   std::string integrator = "auto";
   CLI::Option *o_beta = nullptr, *o_r = nullptr, *o_a = nullptr, *o_v = nullptr, *o_sigma = nullptr,
-              *o_radius = nullptr;
+              *o_radius = nullptr, *o_tol = nullptr;
 
   void add(CLI::App& app) {
     app.add_option("--metric", metric,
@@ -47,13 +47,15 @@ struct MetricOptions {
     o_sigma = app.add_option("--sigma", sigma, "alcubierre: wall sharpness, 1/length (default 8)");
     o_radius =
         app.add_option("--radius", radius, "alcubierre: bubble radius R, length (default 1)");
-    app.add_option("--tolerance", tolerance,
-                   "integrator local tolerance (rtol = atol) and read-off target, rad "
-                   "(default 1e-11)");
+    o_tol = app.add_option(
+        "--tolerance", tolerance,
+        "integrator local tolerance (rtol = atol) and read-off target, rad (default: map "
+        "1e-11; lut 1e-4 of the budget, within [1e-13, 1e-9])");
     app.add_option("--integrator", integrator,
                    "auto | closed-form | rk4 | dopri5 | rkf78 | geodesic-rk4 | geodesic-dopri5 | "
-                   "geodesic-rkf78. auto: closed form (minkowski, schwarzschild), else the "
-                   "metric's reduced ODE (kerr: Mino time, dopri5; alcubierre: planar, rkf78); "
+                   "geodesic-rkf78. auto: closed form (minkowski, schwarzschild, kerr), else the "
+                   "reduced ODE (alcubierre: planar, rkf78; kerr with rk4/dopri5/rkf78: Mino "
+                   "time); "
                    "rk4/dopri5/rkf78 pick the integrator of that path; geodesic-* integrate the "
                    "general 8-variable Hamiltonian through the Spacetime interface");
   }
@@ -98,12 +100,14 @@ struct MetricOptions {
     return p;
   }
 
-  Expected<std::unique_ptr<physics::AberrationMap>> makeMap() const {
+  /// \param default_tolerance used when --tolerance was not given (0: kDefaultTolerance).
+  Expected<std::unique_ptr<physics::AberrationMap>> makeMap(double default_tolerance = 0) const {
     auto p = params();
     if (!p) return std::unexpected(p.error());
     auto m = physics::parseMapMethod(integrator);
     if (!m) return std::unexpected(m.error());
-    return physics::makeAberrationMap(*p, *m, tolerance);
+    const double tol = o_tol->count() > 0 || default_tolerance <= 0 ? tolerance : default_tolerance;
+    return physics::makeAberrationMap(*p, *m, tol);
   }
 };
 
@@ -211,7 +215,8 @@ int runLut(const MetricOptions& mo, const LutOptions& lo, std::ostream& out, std
                                                   : physics::Interpolation::kCubic;
   bo.sampling =
       lo.sampling == "uniform" ? physics::Sampling::kUniform : physics::Sampling::kAdaptive;
-  auto map = mo.makeMap();
+  // Without --tolerance the integrator tolerance follows from the budget.
+  auto map = mo.makeMap(physics::toleranceForBudget(bo.budget_rad));
   if (!map) {
     fmt::print(err, "relcam lut: {}\n", map.error().describe());
     return 2;

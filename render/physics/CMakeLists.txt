@@ -5,6 +5,7 @@ add_library(relcam_physics
   src/schwarzschild.cpp
   src/kerr.cpp
   src/kerr_mino.cpp
+  src/kerr_quadrature.cpp
   src/alcubierre.cpp
   src/alcubierre_plane.cpp
   src/tracer.cpp

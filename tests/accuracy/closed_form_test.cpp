@@ -148,6 +148,44 @@ TEST(Kerr, MinoPathMatchesKerrSchildTracer) {
   }
 }
 
+TEST(Kerr, ClosedFormMatchesBothTracers) {
+  for (double a : {0.3, 0.998, -0.998, 1.0}) {
+    for (double ro : {2.2, 3.0, 10.0}) {
+      if (ro <= kerrOuterHorizon(a)) continue;
+      KerrQuadrature q(a, ro);
+      KerrMino mino(a, ro);
+      KerrAxis ks(a, ro, 1e-12);
+      const double tc = kerrCriticalAngle(a, ro);
+      for (double frac : {0.0, 1e-6, 0.2, 0.5, 0.8, 0.95, 0.99, 0.999}) {
+        const double th = frac * tc;
+        const RayResult c = q.eval(th);
+        const RayResult m = mino.eval(th, tight(IntegratorKind::kDopri5, 1e-14));
+        ASSERT_TRUE(c.escaped() && m.escaped()) << a << " " << ro << " " << th;
+        const double slope = 1.0 / (tc - th);
+        EXPECT_NEAR(c.theta_src, m.theta_src, 1e-11 + 1e-14 * slope) << a << " " << ro << " " << th;
+        EXPECT_NEAR(c.delta_phi, m.delta_phi, 1e-11 + 1e-14 * slope) << a << " " << ro << " " << th;
+        if (frac == 0.5) {
+          const RayResult k = traceRay(ks, th, tight());
+          EXPECT_NEAR(c.theta_src, k.theta_src, 1e-10);
+          EXPECT_NEAR(c.delta_phi, k.delta_phi, 1e-10);
+        }
+      }
+      EXPECT_FALSE(q.eval(tc).escaped());
+    }
+  }
+  // a = 0 is the Schwarzschild closed form (two different elliptic evaluations).
+  for (double ro : {2.5, 6.0, 10.0}) {
+    KerrQuadrature q(0.0, ro);
+    const double tc = schwarzschildCriticalAngle(ro);
+    for (double frac : {0.1, 0.5, 0.9, 0.999, 0.999999}) {
+      const double th = frac * tc;
+      EXPECT_NEAR(q.eval(th).theta_src, schwarzschildExactMap(th, ro).theta_src,
+                  1e-12 + 1e-14 / (tc - th))
+          << ro << " " << frac;
+    }
+  }
+}
+
 TEST(Alcubierre, PlanarPathMatchesGeneralTracer) {
   for (double v : {0.8, 2.0, 5.0}) {
     for (double sigma : {8.0, 64.0}) {

@@ -118,6 +118,11 @@ TEST(HardCases, KerrNearCriticalDiverges) {
   ASSERT_TRUE(r.escaped());
   EXPECT_NEAR(r.theta_src, 27.5, 0.05);  // physics.md [num]
   EXPECT_NEAR(r.delta_phi, -12.3, 0.05);
+  // The closed form agrees within the float64 ODE's error there (~1e-4, physics.md).
+  const RayResult q = KerrQuadrature(0.998, 3.0).eval(tc * (1 - 1e-9));
+  ASSERT_TRUE(q.escaped());
+  EXPECT_NEAR(q.theta_src, r.theta_src, 1e-3);
+  EXPECT_NEAR(q.delta_phi, r.delta_phi, 1e-3);
   // Logarithmic growth: equal increments per decade of distance to theta_c.
   const RayResult a = traceRay(k, tc * (1 - 1e-3), tight());
   const RayResult b = traceRay(k, tc * (1 - 1e-5), tight());

@@ -25,9 +25,9 @@ std::string_view mapMethodName(MapMethod m) {
 }
 
 Expected<MapMethod> parseMapMethod(std::string_view name) {
-  for (MapMethod m : {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4,
-                      MapMethod::kDopri5, MapMethod::kRkf78, MapMethod::kGeodesicRk4,
-                      MapMethod::kGeodesicDopri5, MapMethod::kGeodesicRkf78}) {
+  for (MapMethod m : {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4, MapMethod::kDopri5,
+                      MapMethod::kRkf78, MapMethod::kGeodesicRk4, MapMethod::kGeodesicDopri5,
+                      MapMethod::kGeodesicRkf78}) {
     if (name == mapMethodName(m)) return m;
   }
   return fail(ErrorCode::kInvalidArgument,
@@ -70,6 +70,19 @@ IntegratorConfig configFor(IntegratorKind k, double tol) {
   c.atol = tol;
   return c;
 }
+
+class KerrClosedForm final : public AberrationMap {
+ public:
+  KerrClosedForm(const MetricParams& p, double tol) : AberrationMap(p, tol), q_(p.a, p.r_obs) {}
+  [[nodiscard]] RayResult eval(double theta_obs) const override { return q_.eval(theta_obs); }
+  [[nodiscard]] std::optional<double> criticalAngle() const override {
+    return kerrCriticalAngle(params().a, params().r_obs);
+  }
+  [[nodiscard]] std::string method() const override { return "closed-form"; }
+
+ private:
+  KerrQuadrature q_;
+};
 
 class KerrMinoMap final : public AberrationMap {
  public:
@@ -148,8 +161,7 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
     return fail(ErrorCode::kInvalidArgument,
                 fmt::format("--tolerance {} is outside [1e-15, 1e-2]", tolerance));
   }
-  const bool has_closed =
-      params.kind == MetricKind::kMinkowski || params.kind == MetricKind::kSchwarzschild;
+  const bool has_closed = params.kind != MetricKind::kAlcubierre;
   if (method == MapMethod::kClosedForm && !has_closed) {
     return fail(ErrorCode::kUnsupported,
                 fmt::format("metric {} has no closed form; use rk4, dopri5 or rkf78",
@@ -162,6 +174,9 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
     if (params.kind == MetricKind::kSchwarzschild) {
       return std::make_unique<SchwarzschildClosedForm>(params, tolerance);
     }
+    if (params.kind == MetricKind::kKerr) {
+      return std::make_unique<KerrClosedForm>(params, tolerance);
+    }
   }
   // Default integrators of the reduced paths, chosen by bench/REPORT.md: Dormand-Prince for
   // Kerr (Fehlberg's error estimate misses the pure-quadrature twist phi_BL), Fehlberg for the
@@ -173,9 +188,18 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
     case MapMethod::kRk4: kind = IntegratorKind::kRk4; break;
     case MapMethod::kDopri5: kind = IntegratorKind::kDopri5; break;
     case MapMethod::kRkf78: kind = IntegratorKind::kRkf78; break;
-    case MapMethod::kGeodesicRk4: kind = IntegratorKind::kRk4; general = true; break;
-    case MapMethod::kGeodesicDopri5: kind = IntegratorKind::kDopri5; general = true; break;
-    case MapMethod::kGeodesicRkf78: kind = IntegratorKind::kRkf78; general = true; break;
+    case MapMethod::kGeodesicRk4:
+      kind = IntegratorKind::kRk4;
+      general = true;
+      break;
+    case MapMethod::kGeodesicDopri5:
+      kind = IntegratorKind::kDopri5;
+      general = true;
+      break;
+    case MapMethod::kGeodesicRkf78:
+      kind = IntegratorKind::kRkf78;
+      general = true;
+      break;
     default: break;
   }
   if (!general && params.kind == MetricKind::kKerr) {

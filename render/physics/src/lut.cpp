@@ -269,6 +269,8 @@ std::string_view samplingName(Sampling s) {
   return s == Sampling::kAdaptive ? "adaptive" : "uniform";
 }
 
+double toleranceForBudget(double budget_rad) { return std::clamp(1e-4 * budget_rad, 1e-13, 1e-9); }
+
 double pixelBudgetToRadians(double px, double fov_deg, int width) {
   return px * (fov_deg * kPi / 180.0) / width;
 }
@@ -312,7 +314,8 @@ Expected<AberrationTable> AberrationTable::build(const AberrationMap& map,
     if (tc && *tc > lo && *tc <= hi && cur.status == RayStatus::kEscaped) {
       lo = hi = *tc;
     } else {
-      for (int it = 0; it < 200 && hi - lo > 4e-16 * hi; ++it) {
+      // To well inside the edge guard band: samples stop kEdgeGuard short of `hi`.
+      for (int it = 0; it < 200 && hi - lo > 0.25 * kEdgeGuard; ++it) {
         const double mid = 0.5 * (lo + hi);
         if (mid <= lo || mid >= hi) break;
         (B.eval(mid).status == cur.status ? lo : hi) = mid;
@@ -331,7 +334,10 @@ Expected<AberrationTable> AberrationTable::build(const AberrationMap& map,
                 fmt::format("{} status segments: map too irregular", segs.size()));
   }
 
-  // 2. Samples in every escaped segment.
+  // 2. Samples in every escaped segment. The last check round of a segment runs over its final
+  // samples, so its figures are the table's self-check (recorded in the header).
+  double max_err = 0.0, max_ratio_err = 0.0;
+  std::uint32_t check_points = 0;
   for (std::size_t k = 0; k < segs.size(); ++k) {
     LutSegment& seg = segs[k];
     if (seg.status != RayStatus::kEscaped) continue;
@@ -372,19 +378,12 @@ Expected<AberrationTable> AberrationTable::build(const AberrationMap& map,
         if (*f == 0) break;
       }
     }
+    max_err = std::max(max_err, B.maxError());
+    max_ratio_err = std::max(max_ratio_err, B.maxRatioError());
+    check_points += B.checkPoints();
     seg.first = static_cast<std::uint32_t>(table.samples_.size());
     seg.count = static_cast<std::uint32_t>(v.size());
     table.samples_.insert(table.samples_.end(), v.begin(), v.end());
-  }
-  // 3. The final self-check over all segments, recorded in the header.
-  B.resetCheckStats();
-  for (const LutSegment& seg : segs) {
-    if (seg.status != RayStatus::kEscaped || seg.count < 2) continue;
-    std::vector<LutSample> v(table.samples_.begin() + seg.first,
-                             table.samples_.begin() + seg.first + seg.count);
-    double x0, x1;
-    coordRange(seg, x0, x1);
-    if (auto f = B.check(seg, v, x0, x1, false); !f) return std::unexpected(f.error());
   }
   table.segments_ = std::move(segs);
   LutInfo& info = table.info_;
@@ -393,9 +392,9 @@ Expected<AberrationTable> AberrationTable::build(const AberrationMap& map,
   info.tolerance = map.tolerance();
   info.options = o;
   info.evaluations = B.evaluations();
-  info.check_points = B.checkPoints();
-  info.max_error_rad = B.maxError();
-  info.max_ratio_error = B.maxRatioError();
+  info.check_points = check_points;
+  info.max_error_rad = max_err;
+  info.max_ratio_error = max_ratio_err;
   info.build_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t_start).count();
   info.param_hash = lutParamHash(info.params, info.method, info.tolerance, o);

@@ -76,7 +76,7 @@ TEST(Cli, OptionsAreCheckedAgainstTheMetric) {
   r = run({"map", "--metric", "wormhole"});
   EXPECT_EQ(r.rc, 2);
   EXPECT_THAT(r.err, HasSubstr("unknown metric"));
-  r = run({"map", "--metric", "kerr", "--a", "0.5", "--r-obs", "5", "--integrator", "closed-form"});
+  r = run({"map", "--metric", "alcubierre", "--v", "2", "--integrator", "closed-form"});
   EXPECT_EQ(r.rc, 2);
   EXPECT_THAT(r.err, HasSubstr("no closed form"));
 }

@@ -1,9 +1,10 @@
 #pragma once
 // The generalized aberration map g(theta_obs) for one metric and observer, by the cheapest
 // method that meets the requested tolerance: a closed form where physics.md gives one
-// (special relativity; Schwarzschild through Carlson's R_F), otherwise the metric's reduced ODE
-// (Kerr: Mino time in u = 1/r; warp: the 4-variable planar system). The general 8-variable
-// Hamiltonian tracer through the Spacetime interface stays available for every metric
+// (special relativity; Schwarzschild through Carlson's R_F; Kerr on the axis through its
+// Mino-time integrals by tanh-sinh quadrature and Jacobi functions), otherwise the metric's
+// reduced ODE (Kerr: Mino time in u = 1/r; warp: the 4-variable planar system). The general
+// 8-variable Hamiltonian tracer through the Spacetime interface stays available for every metric
 // (geodesic-*) as the independent check.
 
 #include <memory>

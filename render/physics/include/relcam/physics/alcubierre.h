@@ -11,6 +11,7 @@
 // distance where v f < tolerance/100 and the ray moves outward; there
 // nu_obs/nu_src = 1/(k_t - v k_xi).
 
+#include "relcam/physics/integrator.h"
 #include "relcam/physics/ray.h"
 #include "relcam/physics/spacetime.h"
 
@@ -51,12 +52,6 @@ class Alcubierre final : public Spacetime {
   double inv_2tanh_;
   double r_esc_;
 };
-
-}  // namespace relcam::physics
-
-#include "relcam/physics/integrator.h"
-
-namespace relcam::physics {
 
 /// The reduced path for the warp: every ray stays in the plane (a, n), so the state is
 /// (xi, y, k_xi, k_y) with k_t = 1, under the same Hamiltonian, step cap, straight-line start,

@@ -12,6 +12,9 @@
 // Capture: r < r_p (the L_z = 0 spherical photon orbit) moving inward. Escape: r >= r_m moving
 // outward; s = k_i / |k_i| there.
 
+#include <memory>
+
+#include "relcam/physics/integrator.h"
 #include "relcam/physics/ray.h"
 #include "relcam/physics/spacetime.h"
 
@@ -63,12 +66,6 @@ class KerrAxis final : public Spacetime {
   double b_max_ = 0.0;  ///< largest impact parameter of any pixel
 };
 
-}  // namespace relcam::physics
-
-#include "relcam/physics/integrator.h"
-
-namespace relcam::physics {
-
 /// The reduced path for the on-axis Kerr observer (physics.md section 3, cure (i)): Mino time
 /// tau with u = 1/r and the signed polar angle v of the rotating meridional plane, in
 /// second-order form
@@ -86,6 +83,28 @@ class KerrMino {
 
  private:
   double a_, r_obs_, u_photon_, u_plus_, twist_offset_, ratio_;
+};
+
+/// The on-axis Kerr map from physics.md's closed form: the Mino-time integrals
+///   tau_tot = int du / sqrt(S(u)),  phi_BL = -int 2 M a u du / ((1 - 2Mu + a^2 u^2) sqrt(S(u)))
+/// along the path (0..u_o outgoing; 0..u_t and u_o..u_t around the turning point u_t, with
+/// u = u_t - s^2 and S(u)/s^2 expanded exactly about u_t, so the integrands stay smooth),
+/// evaluated by tanh-sinh quadrature (Boost.Math), then
+///   theta_src = am(sqrt(K) tau | a^2/K) (K > a^2), arcsin((sqrt(K)/a) sn(a tau | K/a^2))
+///   (K < a^2), sqrt(K) tau (a = 0), with Boost.Math's Jacobi functions, and
+///   delta_phi = phi_BL - h(r_o).
+/// Independent of every ODE path; the tests compare it with the Mino and Kerr-Schild tracers.
+class KerrQuadrature {
+ public:
+  KerrQuadrature(double a, double r_obs);
+  ~KerrQuadrature();
+  KerrQuadrature(KerrQuadrature&&) noexcept;
+  KerrQuadrature& operator=(KerrQuadrature&&) noexcept;
+  [[nodiscard]] RayResult eval(double theta_obs) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
 };
 
 }  // namespace relcam::physics

@@ -47,6 +47,11 @@ struct LutBuildOptions {
   int width = 0;
 };
 
+/// Integrator tolerance derived from a table budget (design.md: every tolerance follows from one
+/// error budget): 1e-4 of the budget, within [1e-13, 1e-9], so integration error and the noise
+/// of the finite-difference derivatives stay far below the interpolation error.
+[[nodiscard]] double toleranceForBudget(double budget_rad);
+
 /// Radian budget for an error of `px` output pixels at `width` pixels across `fov_deg`.
 [[nodiscard]] double pixelBudgetToRadians(double px, double fov_deg, int width);
 

@@ -1,0 +1,144 @@
+#include <algorithm>
+#include <boost/math/quadrature/tanh_sinh.hpp>
+#include <boost/math/special_functions/ellint_1.hpp>
+#include <boost/math/special_functions/jacobi_elliptic.hpp>
+#include <cmath>
+#include <numbers>
+
+#include "relcam/physics/kerr.h"
+
+namespace relcam::physics {
+namespace {
+
+constexpr double kM = 1.0;
+constexpr double kPi = std::numbers::pi;
+/// Relative termination tolerance of the quadrature (it converges double-exponentially, so
+/// the result is usually far better).
+constexpr double kQuadTol = 1e-13;
+
+/// S(u) = c4 u^4 + c3 u^3 + c2 u^2 + 1 and its derivatives.
+struct Quartic {
+  double c4, c3, c2;
+  [[nodiscard]] double operator()(double u) const { return ((c4 * u + c3) * u + c2) * u * u + 1.0; }
+  [[nodiscard]] double d1(double u) const { return ((4 * c4 * u + 3 * c3) * u + 2 * c2) * u; }
+  [[nodiscard]] double d2(double u) const { return (12 * c4 * u + 6 * c3) * u + 2 * c2; }
+  [[nodiscard]] double d3(double u) const { return 24 * c4 * u + 6 * c3; }
+  [[nodiscard]] double d4() const { return 24 * c4; }
+};
+
+}  // namespace
+
+struct KerrQuadrature::Impl {
+  double a, r_obs, u_o, u_p, theta_c, twist_offset, ratio;
+  // Boost 1.74 defines integrate() without const; the quadrature object itself is only read
+  // after construction apart from its internally synchronised lazy refinement levels.
+  mutable boost::math::quadrature::tanh_sinh<double> ts{12};
+};
+
+KerrQuadrature::KerrQuadrature(double a, double r_obs) : impl_(std::make_unique<Impl>()) {
+  Impl& m = *impl_;
+  m.a = a;
+  m.r_obs = r_obs;
+  m.u_o = 1.0 / r_obs;
+  m.u_p = 1.0 / kerrPolarPhotonOrbit(a);
+  m.theta_c = kerrCriticalAngle(a, r_obs);
+  m.twist_offset = kerrTwistOffset(a, r_obs);
+  const double delta = r_obs * r_obs - 2.0 * kM * r_obs + a * a;
+  m.ratio = std::sqrt((r_obs * r_obs + a * a) / delta);
+}
+KerrQuadrature::~KerrQuadrature() = default;
+KerrQuadrature::KerrQuadrature(KerrQuadrature&&) noexcept = default;
+KerrQuadrature& KerrQuadrature::operator=(KerrQuadrature&&) noexcept = default;
+
+RayResult KerrQuadrature::eval(double theta_obs) const {
+  const Impl& m = *impl_;
+  if (!(theta_obs < m.theta_c)) return RayResult::notEscaped(RayStatus::kCaptured);
+  const double a = m.a, a2 = a * a, ro = m.r_obs, uo = m.u_o;
+  const double w = ro * ro + a2, delta = ro * ro - 2.0 * kM * ro + a2;
+  const double st = std::sin(theta_obs), ct = std::cos(theta_obs);
+  const double K = w * w * st * st / delta;  // k_t = 1
+  // S(u) = (1 + a^2 u^2)^2 - K u^2 (1 - 2Mu + a^2 u^2).
+  const Quartic S{a2 * (a2 - K), 2.0 * kM * K, 2.0 * a2 - K};
+  auto twist = [&](double u) { return -2.0 * kM * a * u / (1.0 - 2.0 * kM * u + a2 * u * u); };
+
+  double tau = 0.0, phi = 0.0;
+  auto smooth = [&](double lo, double hi) {  // S > 0 on [lo, hi]
+    if (!(hi > lo)) return;
+    tau += m.ts.integrate([&](double u) { return 1.0 / std::sqrt(S(u)); }, lo, hi, kQuadTol);
+    if (a != 0.0) {
+      phi += m.ts.integrate([&](double u) { return twist(u) / std::sqrt(S(u)); }, lo, hi, kQuadTol);
+    }
+  };
+  if (ct >= 0.0) {
+    // Outgoing: 0..u_o. An observer inside the photon orbit sees the near-double root of S at
+    // u_p inside the interval: split there so it is an endpoint of the quadrature.
+    if (uo > m.u_p) {
+      smooth(0.0, m.u_p);
+      smooth(m.u_p, uo);
+    } else {
+      smooth(0.0, uo);
+    }
+  } else {
+    // Ingoing (possible only for r_o > r_p): turning point u_t in [u_o, u_p], S(u_o) >= 0 >=
+    // S(u_p).
+    double lo = uo, hi = m.u_p;
+    double ut = uo;
+    if (S(uo) > 0.0) {
+      for (int it = 0; it < 200; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        const double sm = S(mid);
+        // Newton from the bracket's upper end when it stays inside the bracket.
+        double nt = hi - S(hi) / S.d1(hi);
+        const double x = (nt > lo && nt < hi) ? nt : mid;
+        const double sx = x == mid ? sm : S(x);
+        (sx > 0.0 ? lo : hi) = x;
+        if (hi - lo <= 1e-16 * hi) break;
+      }
+      ut = hi;
+    }
+    const double d1 = S.d1(ut), d2 = S.d2(ut), d3 = S.d3(ut), d4 = S.d4();
+    // S(u_t - d) / d = -S' + S'' d / 2 - S''' d^2 / 6 + S'''' d^3 / 24 (exact for a quartic).
+    auto q = [&](double d) { return -d1 + d * (0.5 * d2 - d * (d3 / 6.0 - d * d4 / 24.0)); };
+    auto leg = [&](double umin) {  // int_{umin}^{u_t} with u = u_t - s^2, du = 2 s ds
+      const double smax = std::sqrt(std::max(0.0, ut - umin));
+      if (!(smax > 0.0)) return;
+      tau +=
+          m.ts.integrate([&](double s) { return 2.0 / std::sqrt(q(s * s)); }, 0.0, smax, kQuadTol);
+      if (a != 0.0) {
+        phi +=
+            m.ts.integrate([&](double s) { return 2.0 * twist(ut - s * s) / std::sqrt(q(s * s)); },
+                           0.0, smax, kQuadTol);
+      }
+    };
+    leg(0.0);
+    leg(uo);
+  }
+
+  RayResult r;
+  r.status = RayStatus::kEscaped;
+  r.freq_ratio = m.ratio;
+  r.delta_phi = (a == 0.0 ? 0.0 : phi) - m.twist_offset;
+  const double sk = std::sqrt(K);
+  if (a == 0.0 || K == 0.0) {
+    r.theta_src = sk * tau;
+  } else if (K > a2) {
+    // am(x | m) with m = a^2/K: am(x + 2 K(m)) = am(x) + pi.
+    const double k = std::abs(a) / sk, x = sk * tau;
+    const double kk = boost::math::ellint_1(k);
+    const double n = std::round(x / (2.0 * kk));
+    double cn = 0, dn = 0;
+    const double sn = boost::math::jacobi_elliptic(k, x - 2.0 * n * kk, &cn, &dn);
+    r.theta_src = n * kPi + std::atan2(sn, cn);
+  } else {
+    const double k = sk / std::abs(a);
+    double cn = 0, dn = 0;
+    const double sn = boost::math::jacobi_elliptic(k, std::abs(a) * tau, &cn, &dn);
+    r.theta_src = std::asin(k * sn);
+  }
+  if (!std::isfinite(r.theta_src) || !std::isfinite(r.delta_phi)) {
+    return RayResult::notEscaped(RayStatus::kTrapped);
+  }
+  return r;
+}
+
+}  // namespace relcam::physics
