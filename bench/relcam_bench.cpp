@@ -55,7 +55,7 @@ std::vector<Case> cases() {
   al.v = 2;
   return {{"minkowski beta=0.9", sr, true},
           {"schwarzschild r_obs=10", sc, true},
-          {"kerr a=0.998 r_obs=3", kr, false},
+          {"kerr a=0.998 r_obs=3", kr, true},
           {"alcubierre v=2 sigma=8 R=1", al, false}};
 }
 
@@ -113,10 +113,10 @@ int main(int argc, char** argv) {
   for (const Case& c : cases()) {
     const auto th = rays(c.p, nrays);
     // Reference values.
-    // Reference: the closed form, else the reduced ODE with Dormand-Prince at 1e-14 (checked
-    // against the general Kerr-Schild / ADM tracer in the accuracy tests).
+    // Reference: the closed form, else the general (affine Hamiltonian) tracer with
+    // Dormand-Prince at 1e-13, a formulation independent of the warp's reduced path.
     auto ref_map = c.closed ? makeAberrationMap(c.p, MapMethod::kClosedForm)
-                            : makeAberrationMap(c.p, MapMethod::kDopri5, 1e-14);
+                            : makeAberrationMap(c.p, MapMethod::kGeodesicDopri5, 1e-13);
     std::vector<RayResult> ref;
     for (double t : th) ref.push_back((*ref_map)->eval(t));
     std::vector<std::pair<std::string, double>> methods;
@@ -124,8 +124,8 @@ int main(int argc, char** argv) {
     for (const char* m : {"rk4", "dopri5", "rkf78"}) {
       for (double tol : tols) methods.push_back({m, tol});
     }
-    if (!c.closed) {  // the general 8-variable tracer, for comparison
-      for (double tol : tols) methods.push_back({"geodesic-rkf78", tol});
+    if (c.p.kind != MetricKind::kMinkowski) {  // the general 8-variable tracer, for comparison
+      for (double tol : tols) methods.push_back({"geodesic-dopri5", tol});
     }
     for (const auto& [mname, tol] : methods) {
       auto map = makeAberrationMap(c.p, *parseMapMethod(mname), tol);
@@ -221,9 +221,9 @@ int main(int argc, char** argv) {
     script += fmt::format(
         "set title '{}'\nset xlabel 'max error (rad)'\nset ylabel 'us per ray'\nplot ", c.name);
     bool first = true;
-    for (const char* m : {"closed-form", "rk4", "dopri5", "rkf78", "geodesic-rkf78"}) {
+    for (const char* m : {"closed-form", "rk4", "dopri5", "rkf78", "geodesic-dopri5"}) {
       if (!c.closed && std::string(m) == "closed-form") continue;
-      if (c.closed && std::string(m) == "geodesic-rkf78") continue;
+      if (c.p.kind == MetricKind::kMinkowski && std::string(m) == "geodesic-dopri5") continue;
       if (!first) script += ", ";
       first = false;
       script += fmt::format(
@@ -246,10 +246,13 @@ int main(int argc, char** argv) {
   rep += fmt::format(
       "Rays per metric: {} over the escaping domain (black holes up to theta_c (1 - 1e-3)); "
       "time per ray is the median of {} repeats. Errors are max |theta_src| or |delta_phi| "
-      "deviations from the closed form (Minkowski, Schwarzschild) or from the reduced ODE with "
-      "Dormand-Prince at 1e-14 (Kerr, Alcubierre). rk4/dopri5/rkf78 integrate the reduced ODE "
-      "for Kerr (Mino time) and the warp (planar), the general tracer for Minkowski and "
-      "Schwarzschild; geodesic-rkf78 is the general 8-variable tracer.\n\n",
+      "deviations from the closed form (Minkowski, Schwarzschild, Kerr) or, for the warp, from "
+      "the general affine tracer with Dormand-Prince at 1e-13 (independent of the warp's reduced "
+      "coordinate-time path; the two agree to ~2e-11, the floor of the warp errors below). "
+      "rk4/dopri5/rkf78 integrate the reduced ODE for Kerr (Mino time) and the warp, the "
+      "general tracer for Minkowski and Schwarzschild; geodesic-dopri5 is the general "
+      "8-variable tracer. Machine noise: shared 2-core VM, medians of repeats; compare ratios "
+      "within one run.\n\n",
       nrays, repeats);
   rep +=
       "## Integrators\n\n| metric | method | tolerance | us/ray | rhs/ray | max error (rad) "

@@ -54,8 +54,8 @@ struct MetricOptions {
     app.add_option("--integrator", integrator,
                    "auto | closed-form | rk4 | dopri5 | rkf78 | geodesic-rk4 | geodesic-dopri5 | "
                    "geodesic-rkf78. auto: closed form (minkowski, schwarzschild, kerr), else the "
-                   "reduced ODE (alcubierre: planar, rkf78; kerr with rk4/dopri5/rkf78: Mino "
-                   "time); "
+                   "reduced ODE (alcubierre: planar coordinate-time form, dopri5; kerr with "
+                   "rk4/dopri5/rkf78: Mino time); "
                    "rk4/dopri5/rkf78 pick the integrator of that path; geodesic-* integrate the "
                    "general 8-variable Hamiltonian through the Spacetime interface");
   }

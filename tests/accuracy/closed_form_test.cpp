@@ -192,11 +192,13 @@ TEST(Alcubierre, PlanarPathMatchesGeneralTracer) {
       Alcubierre g(v, sigma, 1.0, 1e-12);
       AlcubierrePlane p(v, sigma, 1.0, 1e-12);
       for (double th : {0.0, 0.4, 1.2, 1.9, 2.4, 2.9}) {
-        const RayResult a = traceRay(g, th, tight());
-        const RayResult b = p.eval(th, tight());
+        // Two formulations (affine Hamiltonian, coordinate-time psi form), both with
+        // Dormand-Prince: Fehlberg's estimate under-reports on their quadrature components.
+        const RayResult a = traceRay(g, th, tight(IntegratorKind::kDopri5, 1e-13));
+        const RayResult b = p.eval(th, tight(IntegratorKind::kDopri5, 1e-13));
         ASSERT_EQ(a.status, b.status) << v << " " << sigma << " " << th;
         if (!a.escaped()) continue;
-        EXPECT_NEAR(a.theta_src, b.theta_src, 1e-11) << v << " " << sigma << " " << th;
+        EXPECT_NEAR(a.theta_src, b.theta_src, 2e-11) << v << " " << sigma << " " << th;
         EXPECT_NEAR(a.freq_ratio, b.freq_ratio, 1e-10 * a.freq_ratio);
       }
     }

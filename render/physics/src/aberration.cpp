@@ -178,11 +178,12 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
       return std::make_unique<KerrClosedForm>(params, tolerance);
     }
   }
-  // Default integrators of the reduced paths, chosen by bench/REPORT.md: Dormand-Prince for
-  // Kerr (Fehlberg's error estimate misses the pure-quadrature twist phi_BL), Fehlberg for the
-  // warp.
-  IntegratorKind kind =
-      params.kind == MetricKind::kKerr ? IntegratorKind::kDopri5 : IntegratorKind::kRkf78;
+  // Default integrator of the reduced paths, chosen by bench/REPORT.md: Dormand-Prince.
+  // Fehlberg 7(8)'s error estimate is blind to pure-quadrature components (phi_BL for Kerr,
+  // ln eps and the position for the warp), so its error exceeds its tolerance there.
+  IntegratorKind kind = params.kind == MetricKind::kKerr || params.kind == MetricKind::kAlcubierre
+                            ? IntegratorKind::kDopri5
+                            : IntegratorKind::kRkf78;
   bool general = false;
   switch (method) {
     case MapMethod::kRk4: kind = IntegratorKind::kRk4; break;

@@ -1,4 +1,5 @@
 #include <cmath>
+#include <numbers>
 
 #include "relcam/physics/alcubierre.h"
 #include "relcam/physics/norm.h"
@@ -6,8 +7,18 @@
 namespace relcam::physics {
 namespace {
 
-struct PlaneSystem {
-  using State = std::array<double, 4>;            // xi, y, k_xi, k_y
+constexpr double kPi = std::numbers::pi;
+const double kTrapLog = std::log(Alcubierre::kTrapEnergy);
+
+/// physics.md's coordinate-time form, run backward: tau = -t, state (xi, y, psi, L) with psi
+/// the future photon's propagation angle relative to the Eulerian observer and L = ln of its
+/// Eulerian energy relative to the observer's:
+///   xi' = w - cos psi,  y' = -sin psi,  psi' = -cos psi (cos psi d_y w - sin psi d_xi w),
+///   L' = -cos psi (cos psi d_xi w + sin psi d_y w).
+/// The exponential blue shift toward the w = 1 horizon lives in L alone, so the rays that hug
+/// the horizon stay smooth (unlike the affine form, whose k grows without bound).
+struct PsiSystem {
+  using State = std::array<double, 4>;
   double v, sigma, radius, inv_2tanh, r_esc, e4;  // e4 = exp(-4 sigma R)
 
   /// w = v (1 - f) and f'(r) from one exponential: with eb = exp(-2 sigma |r - R|),
@@ -18,26 +29,26 @@ struct PlaneSystem {
     const double ea = B < 0.0 ? e4 / eb : e4 * eb;
     const double ta = (1.0 - ea) / (1.0 + ea);
     const double tb = std::copysign((1.0 - eb) / (1.0 + eb), B);
-    const double f = (ta - tb) * inv_2tanh;
-    w = v * (1.0 - f);
-    const double sa = 4.0 * ea / ((1.0 + ea) * (1.0 + ea)),
-                 sb = 4.0 * eb / ((1.0 + eb) * (1.0 + eb));
+    w = v * (1.0 - (ta - tb) * inv_2tanh);
+    const double sa = 4.0 * ea / ((1.0 + ea) * (1.0 + ea));
+    const double sb = 4.0 * eb / ((1.0 + eb) * (1.0 + eb));
     fp = sigma * (sa - sb) * inv_2tanh;
   }
   void rhs(const State& s, State& d) const {
     const double r = norm2(s[0], s[1]);
     double w, fp;
     shape(r, w, fp);
-    const double E = 1.0 - w * s[2];
-    d[0] = s[2] + w * E;
-    d[1] = s[3];
+    const double c = std::cos(s[2]), sn = std::sin(s[2]);
+    d[0] = w - c;
+    d[1] = -sn;
     if (r == 0.0) {
       d[2] = d[3] = 0.0;
       return;
     }
-    const double c = E * s[2] * v * fp / r;  // -E k_xi d_i w, d_i w = -v f' x_i / r
-    d[2] = c * s[0];
-    d[3] = c * s[1];
+    const double g = -v * fp / r;  // d_i w = g x_i
+    const double wx = g * s[0], wy = g * s[1];
+    d[2] = -c * (c * wy - sn * wx);
+    d[3] = -c * (c * wx + sn * wy);
   }
   [[nodiscard]] double maxStep(const State& s, const State& d) const {
     const double r = norm2(s[0], s[1]);
@@ -46,11 +57,8 @@ struct PlaneSystem {
   }
   [[nodiscard]] double event(const State& s) const { return norm2(s[0], s[1]) - r_esc; }
   Flight check(const State& s, const State& d) const {
+    if (!std::isfinite(s[3]) || s[3] > kTrapLog) return Flight::kTrapped;
     const double r = norm2(s[0], s[1]);
-    double w, fp;
-    shape(r, w, fp);
-    const double E = 1.0 - w * s[2];
-    if (!std::isfinite(E) || E > Alcubierre::kTrapEnergy) return Flight::kTrapped;
     if (r >= r_esc * (1.0 - 1e-12) && s[0] * d[0] + s[1] * d[1] > 0.0) return Flight::kEscaped;
     return Flight::kContinue;
   }
@@ -64,9 +72,9 @@ AlcubierrePlane::AlcubierrePlane(double v, double sigma, double radius, double t
 }
 
 RayResult AlcubierrePlane::eval(double theta_obs, const IntegratorConfig& cfg) const {
-  PlaneSystem sys{v_, sigma_, radius_, 0.5 / tanh_sr_, r_esc_, std::exp(-4.0 * sigma_ * radius_)};
+  PsiSystem sys{v_, sigma_, radius_, 0.5 / tanh_sr_, r_esc_, std::exp(-4.0 * sigma_ * radius_)};
   const double c = std::cos(theta_obs), s = std::sin(theta_obs);
-  std::array<double, 4> y{0.0, 0.0, c, s};
+  std::array<double, 4> y{0.0, 0.0, theta_obs + kPi, 0.0};
   if (sigma_ * radius_ > 20.0) {  // flat interior: straight line to r = R - 20/sigma
     const double d = radius_ - 20.0 / sigma_;
     y[0] = d * c;
@@ -83,11 +91,10 @@ RayResult AlcubierrePlane::eval(double theta_obs, const IntegratorConfig& cfg) c
     return r;
   }
   r.status = RayStatus::kEscaped;
-  r.theta_src = std::atan2(std::abs(y[3]), y[2]);
+  // Outside the bubble the Eulerian observers are the stars: s is opposite the propagation.
+  r.theta_src = std::abs(y[2] - kPi);
   r.delta_phi = 0.0;
-  r.freq_ratio = 1.0 / (1.0 - v_ * y[2]);
-  if (!std::isfinite(r.freq_ratio) || !(r.freq_ratio > 0.0))
-    return RayResult::notEscaped(RayStatus::kTrapped);
+  r.freq_ratio = std::exp(-y[3]);
   return r;
 }
 

@@ -53,9 +53,10 @@ class Alcubierre final : public Spacetime {
   double r_esc_;
 };
 
-/// The reduced path for the warp: every ray stays in the plane (a, n), so the state is
-/// (xi, y, k_xi, k_y) with k_t = 1, under the same Hamiltonian, step cap, straight-line start,
-/// trap and escape rules as Alcubierre (which stays the general path and the check).
+/// The reduced path for the warp: every ray stays in the plane (a, n); physics.md's
+/// independent coordinate-time form (xi, y, psi, ln eps), integrated backward in t, with the
+/// same step cap, straight-line start, trap (ratio < 1e-12) and escape rules as Alcubierre
+/// (the affine Hamiltonian form, which stays the general path and the check).
 class AlcubierrePlane {
  public:
   AlcubierrePlane(double v, double sigma, double radius, double tolerance = 1e-12);
