@@ -82,15 +82,8 @@ RayResult AlcubierrePlane::eval(double theta_obs, const IntegratorConfig& cfg) c
   }
   IntegrationStats st;
   const Flight fl = integrate(sys, y, 1e-2 / sigma_, cfg, st);
-  RayResult r;
-  r.steps = st.steps;
-  r.rejected = st.rejected;
-  r.rhs_evals = st.rhs_evals;
-  if (fl != Flight::kEscaped) {
-    r.status = fl == Flight::kCaptured ? RayStatus::kCaptured : RayStatus::kTrapped;
-    return r;
-  }
-  r.status = RayStatus::kEscaped;
+  RayResult r = rayFromIntegration(fl, st);
+  if (!r.escaped()) return r;
   // Outside the bubble the Eulerian observers are the stars: s is opposite the propagation.
   r.theta_src = std::abs(y[2] - kPi);
   r.delta_phi = 0.0;

@@ -66,16 +66,9 @@ RayResult KerrMino::eval(double theta_obs, const IntegratorConfig& cfg) const {
   // First step: a small fraction of the Mino time to infinity (~ u_o / |u'|).
   const double h0 = 1e-3 * uo / std::max(std::abs(y[1]) + std::abs(y[3]) * uo, 1e-300);
   const Flight fl = integrate(sys, y, h0, cfg, stats);
-  RayResult r;
-  r.steps = stats.steps;
-  r.rejected = stats.rejected;
-  r.rhs_evals = stats.rhs_evals;
+  RayResult r = rayFromIntegration(fl, stats);
   r.hamiltonian_drift = sys.drift;
-  if (fl != Flight::kEscaped) {
-    r.status = fl == Flight::kCaptured ? RayStatus::kCaptured : RayStatus::kTrapped;
-    return r;
-  }
-  r.status = RayStatus::kEscaped;
+  if (!r.escaped()) return r;
   // Landing leaves u = O(1e-16); the remaining sweep is v' * u / |u'|.
   r.theta_src = y[2] + y[3] * y[0] / std::abs(y[1]);
   r.delta_phi = y[4] - twist_offset_;

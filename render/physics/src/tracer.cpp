@@ -104,15 +104,7 @@ RayResult traceRay(const Spacetime& st, double theta_obs, const IntegratorConfig
   const double h0 = 1e-2 * st.lengthScale();
   const Flight fl = integrate(sys, y, h0, cfg, stats);
 
-  RayResult res;
-  switch (fl) {
-    case Flight::kEscaped: res.status = RayStatus::kEscaped; break;
-    case Flight::kCaptured: res.status = RayStatus::kCaptured; break;
-    default: res.status = RayStatus::kTrapped; break;
-  }
-  res.steps = stats.steps;
-  res.rejected = stats.rejected;
-  res.rhs_evals = stats.rhs_evals;
+  RayResult res = rayFromIntegration(fl, stats);
   res.hamiltonian_drift = sys.hMax();
   res.conserved_drift = sys.ktDrift();
   if (!res.escaped()) return res;

@@ -24,6 +24,7 @@
 #include <string_view>
 
 #include "relcam/common/error.h"
+#include "relcam/physics/ray.h"
 #include "relcam/physics/spacetime.h"
 
 namespace relcam::physics {
@@ -46,6 +47,19 @@ struct IntegrationStats {
   std::uint32_t rejected = 0;
   std::uint32_t rhs_evals = 0;
 };
+
+/// A RayResult with the status a finished integration implies and its work figures; the value
+/// fields stay NaN for the caller to fill on escape.
+inline RayResult rayFromIntegration(Flight fl, const IntegrationStats& st) {
+  RayResult r;
+  r.status = fl == Flight::kEscaped    ? RayStatus::kEscaped
+             : fl == Flight::kCaptured ? RayStatus::kCaptured
+                                       : RayStatus::kTrapped;
+  r.steps = st.steps;
+  r.rejected = st.rejected;
+  r.rhs_evals = st.rhs_evals;
+  return r;
+}
 
 namespace detail {
 
