@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <numbers>
 #include <sstream>
 #include <string>
@@ -109,6 +110,11 @@ int main(int argc, char** argv) {
       fast ? std::vector<double>{1.0} : std::vector<double>{1.0, 0.1, 0.01};
 
   std::string icsv = "metric,method,tolerance,us_per_ray,rhs_per_ray,max_error_rad,escaped\n";
+  struct Best {
+    std::string method;
+    double tol = 0, us = 1e300, err = 0;
+  };
+  std::map<std::string, Best> best;  // fastest setting with max error <= 1e-8 rad, per metric
   std::string report_int;
   for (const Case& c : cases()) {
     const auto th = rays(c.p, nrays);
@@ -153,11 +159,13 @@ int main(int argc, char** argv) {
       const double us = median(per_ray);
       icsv += fmt::format("{},{},{:.0e},{:.3f},{:.1f},{:.3e},{}\n", c.name, mname, tol, us,
                           evals / th.size(), max_err, escaped);
+      if (max_err <= 1e-8 && us < best[c.name].us) best[c.name] = {mname, tol, us, max_err};
       std::fprintf(stderr, "%-28s %-12s tol %.0e: %8.2f us/ray %7.0f rhs/ray max err %.2e\n",
                    c.name.c_str(), mname.c_str(), tol, us, evals / th.size(), max_err);
     }
   }
 
+  std::map<std::string, double> table_ms;  // adaptive cubic at the smallest budget, per metric
   std::string tcsv =
       "metric,budget_px,budget_rad,sampling,interpolation,samples,evaluations,build_ms,max_error_"
       "rad\n";
@@ -198,6 +206,8 @@ int main(int argc, char** argv) {
           tcsv +=
               fmt::format("{},{},{:.4e},{},{},{},{},{:.3f},{:.3e}\n", c.name, px, o.budget_rad,
                           samplingName(s), interpolationName(in), samples, evals, median(ms), err);
+          if (s == Sampling::kAdaptive && in == Interpolation::kCubic)
+            table_ms[c.name] = median(ms);
           std::fprintf(stderr, "%-28s %5.2f px %-8s %-6s: %6zu samples %7.2f ms err %.2e\n",
                        c.name.c_str(), px, std::string(samplingName(s)).c_str(),
                        std::string(interpolationName(in)).c_str(), samples, median(ms), err);
@@ -217,20 +227,32 @@ int main(int argc, char** argv) {
       "set format x '10^{%L}'\nset multiplot layout 2,2 title 'relcam: time per ray against max "
       "error (single thread)'\n";
   const std::string q = gnuplotQuote((dir / "integrators.csv").string());
+  struct Style {
+    const char* method;
+    const char* color;
+    const char* label;
+  };
+  const Style styles[] = {
+      {"closed-form", "#000000", "closed form (the reference: plotted at 1e-17)"},
+      {"rk4", "#1b9e77", "rk4 (step doubling)"},
+      {"dopri5", "#d95f02", "dopri5"},
+      {"rkf78", "#7570b3", "rkf78"},
+      {"geodesic-dopri5", "#e7298a", "geodesic-dopri5 (general tracer)"}};
   for (const Case& c : cases()) {
     script += fmt::format(
-        "set title '{}'\nset xlabel 'max error (rad)'\nset ylabel 'us per ray'\nplot ", c.name);
+        "set title '{}' noenhanced\nset xlabel 'max error (rad)'\nset ylabel 'us per ray'\nplot ",
+        c.name);
     bool first = true;
-    for (const char* m : {"closed-form", "rk4", "dopri5", "rkf78", "geodesic-dopri5"}) {
-      if (!c.closed && std::string(m) == "closed-form") continue;
-      if (c.p.kind == MetricKind::kMinkowski && std::string(m) == "geodesic-dopri5") continue;
+    for (const Style& st : styles) {
+      const std::string m = st.method;
+      if (!c.closed && m == "closed-form") continue;
+      if (c.p.kind == MetricKind::kMinkowski && m == "geodesic-dopri5") continue;
       if (!first) script += ", ";
       first = false;
       script += fmt::format(
           "{} using ((strcol(1) eq '{}' && strcol(2) eq '{}') ? ($6 > 0 ? $6 : 1e-17) : NaN):4 "
-          "with "
-          "linespoints pt 7 title '{}'",
-          q, c.name, m, m);
+          "with linespoints pt 7 lc rgb '{}' title '{}' noenhanced",
+          q, c.name, m, st.color, st.label);
     }
     script += "\n";
   }
@@ -254,6 +276,41 @@ int main(int argc, char** argv) {
       "8-variable tracer. Machine noise: shared 2-core VM, medians of repeats; compare ratios "
       "within one run.\n\n",
       nrays, repeats);
+  // The targets, judged from the figures below (single thread).
+  {
+    rep += "## Targets\n\n| target | metric | measured | verdict |\n|---|---|---|---|\n";
+    for (const Case& c : cases()) {
+      const auto it = best.find(c.name);
+      if (it == best.end()) {
+        rep += fmt::format(
+            "| <= 8 us per ray at <= 1e-8 rad | {} | no setting reached 1e-8 | MISS |\n", c.name);
+        continue;
+      }
+      const Best& b = it->second;
+      rep += fmt::format(
+          "| <= 8 us per ray at <= 1e-8 rad | {} | {:.2f} us ({} tol {:.0e}, error {:.1e}) | {} "
+          "|\n",
+          c.name, b.us, b.method, b.tol, b.err, b.us <= 8.0 ? "met" : "MISS");
+    }
+    for (const auto& [name, b] : best) {
+      if (name.rfind("schwarzschild", 0) == 0 && b.method == "closed-form") {
+        rep += fmt::format(
+            "| Schwarzschild closed form <= 2 us at <= 1e-12 rad | {} | {:.2f} us (its error: "
+            "tests/accuracy, 50-digit references) | {} |\n",
+            name, b.us, b.us <= 2.0 ? "met" : "MISS");
+      }
+    }
+    for (const auto& [name, ms] : table_ms) {
+      rep += fmt::format(
+          "| table at {} px (1920 px over 60 deg) <= 20 ms | {} | {:.2f} ms (adaptive, cubic) "
+          "| {} |\n",
+          budgets_px.back(), name, ms, ms <= 20.0 ? "met" : "MISS");
+    }
+    rep +=
+        "\nClosed forms are their own reference here (error 0 below); their accuracy is "
+        "asserted in tests/accuracy against 50-digit quadrature (Schwarzschild) and against "
+        "the Mino-time and Kerr-Schild tracers (Kerr).\n\n";
+  }
   rep +=
       "## Integrators\n\n| metric | method | tolerance | us/ray | rhs/ray | max error (rad) "
       "|\n|---|---|---|---|---|---|\n";

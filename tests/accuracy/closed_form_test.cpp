@@ -92,7 +92,7 @@ TEST(Schwarzschild, ClosedFormMatchesTracer) {
       // closed form (which matches 50-digit quadrature there).
       const double tol = ro < 2.01 ? 2e-8 + 1e-9 * slope : 1e-9 + 1e-11 * slope;
       EXPECT_NEAR(a.theta_src, b.theta_src, tol) << ro << " " << th;
-      EXPECT_NEAR(a.freq_ratio, 1 / std::sqrt(1 - 2 / ro), 1e-14);
+      EXPECT_NEAR(a.freq_ratio, std::sqrt(ro / (ro - 2)), 1e-14 * a.freq_ratio);
     }
     EXPECT_FALSE(schwarzschildExactMap(std::nextafter(tc, 4.0), ro).escaped());
   }

@@ -43,6 +43,34 @@ TEST(HardCases, SpecialRelativityNearLightSpeed) {
   EXPECT_NEAR(specialRelativityMap(0.081 * kDeg, D).theta_src, kPi / 2, 0.002);
 }
 
+TEST(HardCases, SchwarzschildClosedFormMatches50DigitQuadrature) {
+  // Source: scripts/schwarzschild_reference.py (mpmath 1.3.0, 50 digits, tanh-sinh quadrature of
+  // int du/sqrt(P), split at the turning point and at u = 1/3).
+  struct Ref {
+    double theta, r_obs, theta_src;
+  };
+  const Ref refs[] = {
+      {0.5, 10, 0.56051838340691751772},
+      {2.0, 10, 2.4203594502234815421},
+      {2.6, 10, 4.5400867611893071687},
+      {1.5707963, 3, 19.152309280378563256},
+      {0.5, 3, 0.88539186675056555828},
+      {0.04646708860972827, 2.001, 2.7200434313042553577},
+      {0.05517966772405232, 2.001, 4.3254847149347484542},
+      {0.05802577690139817, 2.001, 8.3290401360440958854},
+      {3.0, 1000, 3.0287802280344266248},
+      {1.0, 6, 1.254546404101209975},
+  };
+  for (const Ref& r : refs) {
+    const double tc = schwarzschildCriticalAngle(r.r_obs);
+    // About ten ulp of the result (R_F and the subtraction of the Legendre terms) plus the
+    // conditioning of theta_obs itself (ulp * slope).
+    const double tol = 4e-15 * (1 + r.theta_src) + 2e-16 * r.theta / std::abs(tc - r.theta);
+    EXPECT_NEAR(schwarzschildExactMap(r.theta, r.r_obs).theta_src, r.theta_src, tol)
+        << r.theta << " " << r.r_obs;
+  }
+}
+
 TEST(HardCases, SchwarzschildLogDivergenceHasUnitCoefficient) {
   for (double ro : {2.001, 2.5, 3.0, 4.0, 6.0, 10.0, 1000.0}) {
     const double tc = schwarzschildCriticalAngle(ro);

@@ -14,6 +14,12 @@ constexpr double kPi = std::numbers::pi;
 
 double kerrOuterHorizon(double a) { return kM + std::sqrt((kM - a) * (kM + a)); }
 
+double kerrDelta(double a, double r) {
+  const double rp = kerrOuterHorizon(a);
+  const double rm = a * a / rp;  // r_+ r_- = a^2, without the cancellation of M - sqrt(M^2 - a^2)
+  return (r - rp) * (r - rm);
+}
+
 double kerrPolarPhotonOrbit(double a) {
   // p(r) = r^3 - 3 M r^2 + a^2 r + M a^2 is convex for r > M and p(3M) = 4 a^2 >= 0, so Newton
   // from r = 3M descends monotonically onto the largest root.
@@ -33,7 +39,7 @@ double kerrCriticalAngle(double a, double r_obs) {
   const double rp = kerrPolarPhotonOrbit(a);
   const double a2 = a * a;
   const double kc = 2.0 * rp * (rp * rp + a2) / (rp - kM);
-  const double delta = r_obs * r_obs - 2.0 * kM * r_obs + a2;
+  const double delta = kerrDelta(a, r_obs);
   const double w = r_obs * r_obs + a2;
   const double s = std::sqrt(std::min(1.0, kc * delta / (w * w)));
   const double th = std::asin(s);
@@ -61,7 +67,7 @@ struct KerrAxis::Geometry {
 KerrAxis::KerrAxis(double a, double r_obs, double tolerance)
     : a_(a), r_obs_(r_obs), r_plus_(kerrOuterHorizon(a)), r_photon_(kerrPolarPhotonOrbit(a)) {
   // Largest impact parameter of a pixel: sqrt(K) with K = (r^2 + a^2)^2 / Delta at theta = pi/2.
-  const double delta = r_obs * r_obs - 2.0 * kM * r_obs + a * a;
+  const double delta = kerrDelta(a, r_obs);
   b_max_ = (r_obs * r_obs + a * a) / std::sqrt(delta);
   const double b_max = b_max_;
   // The direction still bends by ~ M b / r_m^2 beyond r_m.
@@ -165,8 +171,9 @@ void KerrAxis::hamiltonianGradient(const Vec4& x, const Vec4& k, Vec4& dHdx, Vec
 }
 
 Mat4 KerrAxis::observerTetrad() const {
-  const double F = 2.0 * kM * r_obs_ / (r_obs_ * r_obs_ + a_ * a_);
-  const double s = std::sqrt(1.0 - F);
+  const double w = r_obs_ * r_obs_ + a_ * a_;
+  const double F = 2.0 * kM * r_obs_ / w;
+  const double s = std::sqrt(kerrDelta(a_, r_obs_) / w);  // sqrt(1 - F), 1 - F = Delta / w
   Mat4 e{};
   e[0] = {1.0 / s, 0, 0, 0};
   e[1] = {0, 1, 0, 0};

@@ -50,14 +50,14 @@ KerrMino::KerrMino(double a, double r_obs)
       u_photon_(1.0 / kerrPolarPhotonOrbit(a)),
       u_plus_(1.0 / kerrOuterHorizon(a)),
       twist_offset_(kerrTwistOffset(a, r_obs)) {
-  const double delta = r_obs * r_obs - 2.0 * kM * r_obs + a * a;
+  const double delta = kerrDelta(a, r_obs);
   ratio_ = std::sqrt((r_obs * r_obs + a * a) / delta);
 }
 
 RayResult KerrMino::eval(double theta_obs, const IntegratorConfig& cfg) const {
   const double ro = r_obs_, a2 = a_ * a_;
   const double w = ro * ro + a2;
-  const double delta = ro * ro - 2.0 * kM * ro + a2;
+  const double delta = kerrDelta(a_, ro);
   const double st = std::sin(theta_obs), ct = std::cos(theta_obs);
   MinoSystem sys{a2, w * w * st * st / delta, 2.0 * kM * a_, u_photon_, u_plus_};
   const double uo = 1.0 / ro;

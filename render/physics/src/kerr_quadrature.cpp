@@ -43,7 +43,7 @@ KerrQuadrature::KerrQuadrature(double a, double r_obs) : impl_(std::make_unique<
   m.u_p = 1.0 / kerrPolarPhotonOrbit(a);
   m.theta_c = kerrCriticalAngle(a, r_obs);
   m.twist_offset = kerrTwistOffset(a, r_obs);
-  const double delta = r_obs * r_obs - 2.0 * kM * r_obs + a * a;
+  const double delta = kerrDelta(a, r_obs);
   m.ratio = std::sqrt((r_obs * r_obs + a * a) / delta);
 }
 KerrQuadrature::~KerrQuadrature() = default;
@@ -54,7 +54,7 @@ RayResult KerrQuadrature::eval(double theta_obs) const {
   const Impl& m = *impl_;
   if (!(theta_obs < m.theta_c)) return RayResult::notEscaped(RayStatus::kCaptured);
   const double a = m.a, a2 = a * a, ro = m.r_obs, uo = m.u_o;
-  const double w = ro * ro + a2, delta = ro * ro - 2.0 * kM * ro + a2;
+  const double w = ro * ro + a2, delta = kerrDelta(a, ro);
   const double st = std::sin(theta_obs), ct = std::cos(theta_obs);
   const double K = w * w * st * st / delta;  // k_t = 1
   // S(u) = (1 + a^2 u^2)^2 - K u^2 (1 - 2Mu + a^2 u^2).

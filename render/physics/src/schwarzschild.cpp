@@ -25,13 +25,13 @@ double ellF(double sin2, double cos2, double one_minus_m) {
 }  // namespace
 
 double schwarzschildCriticalAngle(double r_obs) {
-  const double f = 1.0 - 2.0 * kM / r_obs;
+  const double f = (r_obs - 2.0 * kM) / r_obs;  // exact near the horizon, unlike 1 - 2M/r
   return std::atan2(kBc * std::sqrt(f) / r_obs,
                     -(1.0 - 3.0 * kM / r_obs) * std::sqrt(1.0 + 6.0 * kM / r_obs));
 }
 
 RayResult schwarzschildExactMap(double theta_obs, double r_obs) {
-  const double f = 1.0 - 2.0 * kM / r_obs;
+  const double f = (r_obs - 2.0 * kM) / r_obs;  // exact near the horizon, unlike 1 - 2M/r
   if (!(theta_obs < schwarzschildCriticalAngle(r_obs))) {
     return RayResult::notEscaped(RayStatus::kCaptured);
   }
@@ -58,10 +58,14 @@ RayResult schwarzschildExactMap(double theta_obs, double r_obs) {
   const double two_s_minus_uo = (r_obs - 3.0 * kM) / (3.0 * kM * r_obs);
   const double ct = std::cos(theta_obs), st = std::sin(theta_obs);
   const double p_uo = f * (ct / st) * (ct / st) / (r_obs * r_obs);  // (du/dphi)^2 at the observer
-  // b_c^2 - b^2 = [r^3 cos^2(theta) - (r - 3)^2 (r + 6)] / (r - 2): exact where sin(theta) is flat.
+  // b_c^2 - b^2: directly where sin(theta_obs) is steep, and as
+  // [r^3 cos^2(theta) - (r - 3)^2 (r + 6)] / (r - 2) where sin(theta) is flat (theta near pi/2,
+  // where b - b_c would cancel; the photon-sphere observer r_o = 3M has theta_c = pi/2).
   const double rm3 = r_obs - 3.0 * kM;
   const double bc2_minus_b2 =
-      (r_obs * r_obs * r_obs * ct * ct - rm3 * rm3 * (r_obs + 6.0 * kM)) / (r_obs - 2.0 * kM);
+      std::abs(ct) > 0.5
+          ? (kBc - b) * (kBc + b)
+          : (r_obs * r_obs * r_obs * ct * ct - rm3 * rm3 * (r_obs + 6.0 * kM)) / (r_obs - 2.0 * kM);
   if (bc2_minus_b2 < 0.0) {
     // Three real roots e1 < 0 < e2 <= e3, e2 = 2s - s (2 sin^2(eps/2) + sqrt3 sin eps),
     // e3 = 2s - s (2 sin^2(eps/2) - sqrt3 sin eps), eps -> 0 at b = b_c.
@@ -129,7 +133,7 @@ Schwarzschild::Schwarzschild(double r_obs, double tolerance)
 
 void Schwarzschild::metric(const Vec4& x, Mat4& g) const {
   const double r = x[1], st = std::sin(x[2]);
-  const double f = 1.0 - 2.0 * kM / r;
+  const double f = (r - 2.0 * kM) / r;
   g = {};
   g[0][0] = -f;
   g[1][1] = 1.0 / f;
@@ -139,7 +143,7 @@ void Schwarzschild::metric(const Vec4& x, Mat4& g) const {
 
 void Schwarzschild::inverseMetric(const Vec4& x, Mat4& ginv, std::array<Mat4, 4>* dginv) const {
   const double r = x[1], st = std::sin(x[2]), ct = std::cos(x[2]);
-  const double f = 1.0 - 2.0 * kM / r, fp = 2.0 * kM / (r * r);
+  const double f = (r - 2.0 * kM) / r, fp = 2.0 * kM / (r * r);
   ginv = {};
   ginv[0][0] = -1.0 / f;
   ginv[1][1] = f;
@@ -160,7 +164,7 @@ void Schwarzschild::hamiltonianGradient(const Vec4& x, const Vec4& k, Vec4& dHdx
                                         Vec4& dHdk) const {
   const double r = x[1], st = std::sin(x[2]), ct = std::cos(x[2]);
   const double ir = 1.0 / r, ir2 = ir * ir;
-  const double f = 1.0 - 2.0 * kM * ir, fp = 2.0 * kM * ir2;
+  const double f = (r - 2.0 * kM) * ir, fp = 2.0 * kM * ir2;
   const double is2 = 1.0 / (st * st);
   dHdk = {-k[0] / f, f * k[1], k[2] * ir2, k[3] * ir2 * is2};
   dHdx[0] = 0.0;
@@ -173,7 +177,7 @@ void Schwarzschild::hamiltonianGradient(const Vec4& x, const Vec4& k, Vec4& dHdx
 Vec4 Schwarzschild::observerPosition() const { return {0.0, r_obs_, 0.5 * kPi, 0.0}; }
 
 Mat4 Schwarzschild::observerTetrad() const {
-  const double f = 1.0 - 2.0 * kM / r_obs_;
+  const double f = (r_obs_ - 2.0 * kM) / r_obs_;
   Mat4 e{};
   e[0] = {1.0 / std::sqrt(f), 0, 0, 0};
   e[1] = {0, 0, 0, 1.0 / r_obs_};   // e1 = d_ph / (r sin th), th = pi/2

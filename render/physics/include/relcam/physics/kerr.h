@@ -22,6 +22,9 @@ namespace relcam::physics {
 
 /// Outer horizon r_+ = M + sqrt(M^2 - a^2).
 [[nodiscard]] double kerrOuterHorizon(double a);
+/// Delta = r^2 - 2Mr + a^2, formed as (r - r_+)(r - r_-) so it keeps its digits near the
+/// horizon.
+[[nodiscard]] double kerrDelta(double a, double r);
 /// Radius of the L_z = 0 spherical photon orbit: largest root of r^3 - 3Mr^2 + a^2 r + M a^2.
 [[nodiscard]] double kerrPolarPhotonOrbit(double a);
 /// Escape edge for the on-axis static observer: rays escape iff theta_obs < theta_c.
