@@ -17,11 +17,11 @@ int raysPerCase() {
   return s != nullptr ? std::max(10, std::atoi(s)) : 2000;
 }
 
-class Sweep : public ::testing::TestWithParam<MetricParams> {};
+class Sweep : public ::testing::TestWithParam<std::tuple<MetricParams, MapMethod>> {};
 
 TEST_P(Sweep, BoundedAndFinite) {
-  const MetricParams& p = GetParam();
-  auto m = makeAberrationMap(p);
+  const auto& [p, method] = GetParam();
+  auto m = makeAberrationMap(p, method);
   ASSERT_TRUE(m) << m.error().message;
   const int n = raysPerCase();
   int escaped = 0;
@@ -48,21 +48,25 @@ TEST_P(Sweep, BoundedAndFinite) {
 
 INSTANTIATE_TEST_SUITE_P(
     All, Sweep,
-    ::testing::Values(MetricParams{MetricKind::kMinkowski, 0.9, 10, 0, 0, 8, 1},
-                      MetricParams{MetricKind::kMinkowski, 1 - 1e-12, 10, 0, 0, 8, 1},
-                      MetricParams{MetricKind::kSchwarzschild, 0, 2.001, 0, 0, 8, 1},
-                      MetricParams{MetricKind::kSchwarzschild, 0, 3.0, 0, 0, 8, 1},
-                      MetricParams{MetricKind::kSchwarzschild, 0, 10.0, 0, 0, 8, 1},
-                      MetricParams{MetricKind::kSchwarzschild, 0, 1000.0, 0, 0, 8, 1},
-                      MetricParams{MetricKind::kKerr, 0, 3.0, 0.998, 0, 8, 1},
-                      MetricParams{MetricKind::kKerr, 0, 10.0, 0.5, 0, 8, 1},
-                      MetricParams{MetricKind::kKerr, 0, 2.5, 1.0, 0, 8, 1},
-                      MetricParams{MetricKind::kAlcubierre, 0, 10, 0, 0.8, 8, 1},
-                      MetricParams{MetricKind::kAlcubierre, 0, 10, 0, 1.0, 8, 1},
-                      MetricParams{MetricKind::kAlcubierre, 0, 10, 0, 5.0, 8, 1},
-                      MetricParams{MetricKind::kAlcubierre, 0, 10, 0, 2.0, 64, 1}),
+    ::testing::Combine(
+        ::testing::Values(MetricParams{MetricKind::kMinkowski, 0.9, 10, 0, 0, 8, 1},
+                          MetricParams{MetricKind::kMinkowski, 1 - 1e-12, 10, 0, 0, 8, 1},
+                          MetricParams{MetricKind::kSchwarzschild, 0, 2.001, 0, 0, 8, 1},
+                          MetricParams{MetricKind::kSchwarzschild, 0, 3.0, 0, 0, 8, 1},
+                          MetricParams{MetricKind::kSchwarzschild, 0, 10.0, 0, 0, 8, 1},
+                          MetricParams{MetricKind::kSchwarzschild, 0, 1000.0, 0, 0, 8, 1},
+                          MetricParams{MetricKind::kKerr, 0, 3.0, 0.998, 0, 8, 1},
+                          MetricParams{MetricKind::kKerr, 0, 10.0, 0.5, 0, 8, 1},
+                          MetricParams{MetricKind::kKerr, 0, 2.5, 1.0, 0, 8, 1},
+                          MetricParams{MetricKind::kAlcubierre, 0, 10, 0, 0.8, 8, 1},
+                          MetricParams{MetricKind::kAlcubierre, 0, 10, 0, 1.0, 8, 1},
+                          MetricParams{MetricKind::kAlcubierre, 0, 10, 0, 5.0, 8, 1},
+                          MetricParams{MetricKind::kAlcubierre, 0, 10, 0, 2.0, 64, 1}),
+        // The default path and the general 8-variable tracer.
+        ::testing::Values(MapMethod::kAuto, MapMethod::kGeodesicDopri5)),
     [](const auto& param_info) {
-      std::string s = param_info.param.describe();
+      std::string s = std::get<0>(param_info.param).describe() + "_" +
+                      std::string(mapMethodName(std::get<1>(param_info.param)));
       for (char& c : s)
         if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
       return s;

@@ -27,12 +27,12 @@ struct PsiSystem {
     const double B = sigma * (r - radius);
     const double eb = std::exp(-2.0 * std::abs(B));
     const double ea = B < 0.0 ? e4 / eb : e4 * eb;
-    const double ta = (1.0 - ea) / (1.0 + ea);
-    const double tb = std::copysign((1.0 - eb) / (1.0 + eb), B);
+    // tanh = (1 - e)/(1 + e) and sech^2 = 4 e/(1 + e)^2 share 1/(1 + e).
+    const double ia = 1.0 / (1.0 + ea), ib = 1.0 / (1.0 + eb);
+    const double ta = (1.0 - ea) * ia;
+    const double tb = std::copysign((1.0 - eb) * ib, B);
     w = v * (1.0 - (ta - tb) * inv_2tanh);
-    const double sa = 4.0 * ea / ((1.0 + ea) * (1.0 + ea));
-    const double sb = 4.0 * eb / ((1.0 + eb) * (1.0 + eb));
-    fp = sigma * (sa - sb) * inv_2tanh;
+    fp = sigma * 4.0 * (ea * ia * ia - eb * ib * ib) * inv_2tanh;
   }
   void rhs(const State& s, State& d) const {
     const double r = norm2(s[0], s[1]);

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -32,7 +33,11 @@ struct MinoSystem {
   }
   [[nodiscard]] double event(const State& y) const { return -y[0]; }  // u -> 0: r -> infinity
   Flight check(const State& y, const State&) {
-    drift = std::max(drift, std::abs(y[1] * y[1] - S(y[0])));
+    // First integrals: u'^2 = S(u) (the radial potential, i.e. H = 0) and v'^2 = K - a^2 sin^2 v
+    // (the Carter constant Q = K - a^2).
+    const double sv = std::sin(y[2]);
+    drift = std::max(
+        {drift, std::abs(y[1] * y[1] - S(y[0])), std::abs(y[3] * y[3] - (K - a2 * sv * sv))});
     if (!std::isfinite(y[0]) || !std::isfinite(y[2])) return Flight::kTrapped;
     if (y[0] <= 1e-14 && y[1] < 0.0) return Flight::kEscaped;
     if (y[0] >= u_plus * (1.0 - 1e-9)) return Flight::kCaptured;

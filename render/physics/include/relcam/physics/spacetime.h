@@ -93,8 +93,6 @@ class Spacetime {
 
   /// Closed-form escape edge theta_c (rays escape iff theta_obs < theta_c), when one exists.
   [[nodiscard]] virtual std::optional<double> criticalAngle() const { return std::nullopt; }
-  /// Killing energy k_t at the observer's ray, used as a conserved-quantity monitor.
-  [[nodiscard]] static double killingEnergy(const PhasePoint& p) { return p.k[0]; }
 };
 
 }  // namespace relcam::physics
