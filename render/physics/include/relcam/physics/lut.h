@@ -32,8 +32,10 @@ enum class Sampling : std::uint8_t { kAdaptive = 0, kUniform = 1 };
 [[nodiscard]] std::string_view interpolationName(Interpolation i);
 [[nodiscard]] std::string_view samplingName(Sampling s);
 
-/// Budget of ln(freq_ratio) (relative colour error), independent of the angular budget.
-inline constexpr double kRatioBudget = 1e-5;
+/// Budget of ln(freq_ratio), i.e. of its relative error. Frames are stored as half-float EXR
+/// (11-bit mantissa: relative step 2^-11 = 4.9e-4) and radiance scales up to ratio^4, so a ratio
+/// error of 1e-4 moves a pixel by at most 4e-4, below one half-float step.
+inline constexpr double kRatioBudget = 1e-4;
 /// Distance to an edge (rad) inside which the table extrapolates instead of sampling.
 inline constexpr double kEdgeGuard = 1e-9;
 
