@@ -84,39 +84,28 @@ class KerrClosedForm final : public AberrationMap {
   KerrQuadrature q_;
 };
 
-class KerrMinoMap final : public AberrationMap {
+/// A metric's reduced ODE path (KerrMino, AlcubierrePlane: anything with eval(theta, cfg)).
+template <class Path>
+class ReducedOdeMap final : public AberrationMap {
  public:
-  KerrMinoMap(const MetricParams& p, double tol, IntegratorKind k)
-      : AberrationMap(p, tol), mino_(p.a, p.r_obs), cfg_(configFor(k, tol)) {}
+  ReducedOdeMap(const MetricParams& p, double tol, IntegratorKind k, Path path,
+                std::optional<double> critical)
+      : AberrationMap(p, tol),
+        path_(std::move(path)),
+        cfg_(configFor(k, tol)),
+        critical_(critical) {}
   [[nodiscard]] RayResult eval(double theta_obs) const override {
-    return mino_.eval(theta_obs, cfg_);
+    return path_.eval(theta_obs, cfg_);
   }
-  [[nodiscard]] std::optional<double> criticalAngle() const override {
-    return kerrCriticalAngle(params().a, params().r_obs);
-  }
+  [[nodiscard]] std::optional<double> criticalAngle() const override { return critical_; }
   [[nodiscard]] std::string method() const override {
     return std::string(integratorName(cfg_.kind));
   }
 
  private:
-  KerrMino mino_;
+  Path path_;
   IntegratorConfig cfg_;
-};
-
-class WarpPlaneMap final : public AberrationMap {
- public:
-  WarpPlaneMap(const MetricParams& p, double tol, IntegratorKind k)
-      : AberrationMap(p, tol), plane_(p.v, p.sigma, p.radius, tol), cfg_(configFor(k, tol)) {}
-  [[nodiscard]] RayResult eval(double theta_obs) const override {
-    return plane_.eval(theta_obs, cfg_);
-  }
-  [[nodiscard]] std::string method() const override {
-    return std::string(integratorName(cfg_.kind));
-  }
-
- private:
-  AlcubierrePlane plane_;
-  IntegratorConfig cfg_;
+  std::optional<double> critical_;
 };
 
 class TracedMap final : public AberrationMap {
@@ -204,10 +193,14 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
     default: break;
   }
   if (!general && params.kind == MetricKind::kKerr) {
-    return std::make_unique<KerrMinoMap>(params, tolerance, kind);
+    return std::make_unique<ReducedOdeMap<KerrMino>>(params, tolerance, kind,
+                                                     KerrMino(params.a, params.r_obs),
+                                                     kerrCriticalAngle(params.a, params.r_obs));
   }
   if (!general && params.kind == MetricKind::kAlcubierre) {
-    return std::make_unique<WarpPlaneMap>(params, tolerance, kind);
+    return std::make_unique<ReducedOdeMap<AlcubierrePlane>>(
+        params, tolerance, kind, AlcubierrePlane(params.v, params.sigma, params.radius, tolerance),
+        std::nullopt);
   }
   return std::make_unique<TracedMap>(params, tolerance, makeSpacetime(params, tolerance), kind);
 }
