@@ -19,6 +19,8 @@ const double kTrapLog = std::log(Alcubierre::kTrapEnergy);
 /// the horizon stay smooth (unlike the affine form, whose k grows without bound).
 struct PsiSystem {
   using State = std::array<double, 4>;
+  /// L only decides trapping (at ln 1e12) and the ratio of near-black rays: a monitor.
+  static constexpr std::size_t kErrorComponents = 3;
   double v, sigma, radius, inv_2tanh, r_esc, e4;  // e4 = exp(-4 sigma R)
 
   /// w = v (1 - f) and f'(r) from one exponential: with eb = exp(-2 sigma |r - R|),
@@ -87,7 +89,10 @@ RayResult AlcubierrePlane::eval(double theta_obs, const IntegratorConfig& cfg) c
   // Outside the bubble the Eulerian observers are the stars: s is opposite the propagation.
   r.theta_src = std::abs(y[2] - kPi);
   r.delta_phi = 0.0;
-  r.freq_ratio = std::exp(-y[3]);
+  // nu_obs/nu_src = 1 + v cos theta_src exactly (physics.md); where that cancels (a ray close
+  // to the blind cone, amplifying the angle error by v / ratio) the integrated ln eps carries it.
+  const double direct = 1.0 + v_ * std::cos(r.theta_src);
+  r.freq_ratio = direct > 0.1 ? direct : std::exp(-y[3]);
   return r;
 }
 

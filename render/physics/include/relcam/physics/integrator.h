@@ -66,11 +66,12 @@ namespace detail {
 template <std::size_t N>
 using State = std::array<double, N>;
 
+/// Scaled max norm over the first `n` components (a system may leave monitors out).
 template <std::size_t N>
 double errorNorm(const State<N>& y0, const State<N>& y1, const State<N>& e, double atol,
-                 double rtol) {
+                 double rtol, std::size_t n = N) {
   double m = 0.0;
-  for (std::size_t i = 0; i < N; ++i) {
+  for (std::size_t i = 0; i < n; ++i) {
     const double sc = atol + rtol * std::max(std::abs(y0[i]), std::abs(y1[i]));
     m = std::max(m, std::abs(e[i]) / sc);
   }
@@ -189,6 +190,17 @@ State<N> hermite(const State<N>& y0, const State<N>& f0, const State<N>& y1, con
 
 }  // namespace detail
 
+/// Components under error control: Sys::kErrorComponents when the system declares it (trailing
+/// components are then monitors), else all N.
+template <class Sys, std::size_t N>
+constexpr std::size_t errorComponents() {
+  if constexpr (requires { Sys::kErrorComponents; }) {
+    return Sys::kErrorComponents;
+  } else {
+    return N;
+  }
+}
+
 /// Integrates `sys` from `y` with first step `h0` until sys.check() stops the ray.
 ///
 /// Sys must provide:
@@ -215,7 +227,7 @@ Flight integrate(Sys& sys, std::array<double, N>& y, double h0, const Integrator
     S y1, e, f1;
     bool have_f1 = false;
     detail::trialStep(cfg.kind, sys, y, f0, h, y1, e, f1, have_f1, st);
-    const double err = detail::errorNorm(y, y1, e, cfg.atol, cfg.rtol);
+    const double err = detail::errorNorm(y, y1, e, cfg.atol, cfg.rtol, errorComponents<Sys, N>());
     if (!(err <= 1.0)) {
       ++st.rejected;
       const double fac = std::isfinite(err) ? std::max(0.2, 0.9 * std::pow(err, exponent)) : 0.2;
