@@ -75,6 +75,22 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+/// Markdown table rows from CSV text: the header line is skipped, at most `columns` fields kept.
+std::string csvToMarkdownRows(const std::string& csv, std::size_t columns) {
+  std::istringstream in(csv);
+  std::string line, out;
+  std::getline(in, line);
+  while (std::getline(in, line)) {
+    std::stringstream fields(line);
+    std::string field, row = "|";
+    for (std::size_t k = 0; k < columns && std::getline(fields, field, ','); ++k) {
+      row += " " + field + " |";
+    }
+    out += row + "\n";
+  }
+  return out;
+}
+
 std::string machine() {
   std::ifstream in("/proc/cpuinfo");
   std::string line;
@@ -115,7 +131,6 @@ int main(int argc, char** argv) {
     double tol = 0, us = 1e300, err = 0;
   };
   std::map<std::string, Best> best;  // fastest setting with max error <= 1e-8 rad, per metric
-  std::string report_int;
   for (const Case& c : cases()) {
     const auto th = rays(c.p, nrays);
     // Reference values.
@@ -314,33 +329,12 @@ int main(int argc, char** argv) {
   rep +=
       "## Integrators\n\n| metric | method | tolerance | us/ray | rhs/ray | max error (rad) "
       "|\n|---|---|---|---|---|---|\n";
-  {
-    std::istringstream s(icsv);
-    std::string line;
-    std::getline(s, line);
-    while (std::getline(s, line)) {
-      std::vector<std::string> f;
-      std::stringstream ls(line);
-      std::string x;
-      while (std::getline(ls, x, ',')) f.push_back(x);
-      rep += fmt::format("| {} | {} | {} | {} | {} | {} |\n", f[0], f[1], f[2], f[3], f[4], f[5]);
-    }
-  }
+  rep += csvToMarkdownRows(icsv, 6);
   rep +=
       "\n![speed against error](speed_vs_error.png)\n\n## Tables (1920 px over 60 deg)\n\n"
       "| metric | budget px | budget rad | sampling | interpolation | samples | evaluations | "
       "build ms | max error rad |\n|---|---|---|---|---|---|---|---|---|\n";
-  {
-    std::istringstream s(tcsv);
-    std::string line;
-    std::getline(s, line);
-    while (std::getline(s, line)) {
-      std::string row = "| " + line + " |\n";
-      for (std::size_t pos; (pos = row.find(',')) != std::string::npos;) row.replace(pos, 1, " | ");
-      rep += row;
-    }
-  }
-  (void)report_int;
+  rep += csvToMarkdownRows(tcsv, 9);
   if (!writeFileAtomic(dir / "REPORT.md", rep)) return 1;
   std::fprintf(stderr, "wrote %s/{integrators.csv,tables.csv,speed_vs_error.png,REPORT.md}\n",
                out.c_str());
