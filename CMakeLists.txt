@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.25)
-project(relcam VERSION 0.1.0 LANGUAGES CXX)
+project(relcam VERSION 0.1.0 LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 23)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -40,6 +40,12 @@ pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 
 add_subdirectory(common)
 add_subdirectory(render/physics)
+# Modules built by work in flight: each joins once its CMakeLists.txt exists.
+foreach(module render rig)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
 add_subdirectory(daemon)
 
 if(RELCAM_BUILD_TESTS)

@@ -1,7 +1,7 @@
-add_library(relcam_cli src/cli.cpp)
+add_library(relcam_cli src/cli.cpp src/cli_render.cpp)
 add_library(relcam::cli ALIAS relcam_cli)
 target_include_directories(relcam_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(relcam_cli PUBLIC relcam::physics relcam::common
+target_link_libraries(relcam_cli PUBLIC relcam::physics relcam::render relcam::common
                                  PRIVATE CLI11::CLI11 fmt::fmt relcam_warnings)
 
 add_executable(relcam src/relcam_main.cpp)

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "cli_render.h"
+#include "metric_options.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/plot.h"
 #include "relcam/physics/aberration.h"
@@ -21,95 +23,11 @@
 namespace relcam::cli {
 namespace {
 
+using detail::MetricOptions;
 using physics::MetricKind;
 using physics::MetricParams;
 
 constexpr double kPi = std::numbers::pi;
-
-/// Metric options shared by `map` and `lut`.
-struct MetricOptions {
-  std::string metric;
-  double beta = 0, r_obs = 0, a = 0, v = 0, sigma = 8.0, radius = 1.0;
-  double tolerance = physics::kDefaultTolerance;
-  std::string integrator = "auto";
-  CLI::Option *o_beta = nullptr, *o_r = nullptr, *o_a = nullptr, *o_v = nullptr, *o_sigma = nullptr,
-              *o_radius = nullptr, *o_tol = nullptr;
-
-  void add(CLI::App& app) {
-    app.add_option("--metric", metric,
-                   "minkowski | schwarzschild | kerr | alcubierre (G = c = M = 1)");
-    o_beta =
-        app.add_option("--beta", beta, "minkowski: observer speed v/c along the axis, |B| < 1");
-    o_r = app.add_option("--r-obs", r_obs,
-                         "schwarzschild, kerr: observer radius in units of M (> horizon)");
-    o_a = app.add_option("--a", a, "kerr: spin a/M in [-1, 1]; observer on the spin axis");
-    o_v = app.add_option("--v", v, "alcubierre: bubble speed v/c (>= 0, may exceed 1)");
-    o_sigma = app.add_option("--sigma", sigma, "alcubierre: wall sharpness, 1/length (default 8)");
-    o_radius =
-        app.add_option("--radius", radius, "alcubierre: bubble radius R, length (default 1)");
-    o_tol = app.add_option(
-        "--tolerance", tolerance,
-        "integrator local tolerance (rtol = atol) and read-off target, rad (default: map "
-        "1e-11; lut 1e-4 of the budget, within [1e-13, 1e-9])");
-    app.add_option("--integrator", integrator,
-                   "auto | closed-form | rk4 | dopri5 | rkf78 | geodesic-rk4 | geodesic-dopri5 | "
-                   "geodesic-rkf78. auto: closed form (minkowski, schwarzschild, kerr), else the "
-                   "reduced ODE (alcubierre: planar coordinate-time form, dopri5; kerr with "
-                   "rk4/dopri5/rkf78: Mino time); "
-                   "rk4/dopri5/rkf78 pick the integrator of that path; geodesic-* integrate the "
-                   "general 8-variable Hamiltonian through the Spacetime interface");
-  }
-
-  Expected<MetricParams> params() const {
-    auto kind = physics::parseMetricKind(metric);
-    if (!kind) return std::unexpected(kind.error());
-    MetricParams p;
-    p.kind = *kind;
-    // Which options belong to which metric: anything else is an error, not silently ignored.
-    struct Use {
-      CLI::Option* opt;
-      const char* name;
-      bool allowed;
-      bool required;
-    };
-    const bool mk = p.kind == MetricKind::kMinkowski, sc = p.kind == MetricKind::kSchwarzschild,
-               kr = p.kind == MetricKind::kKerr, al = p.kind == MetricKind::kAlcubierre;
-    const Use uses[] = {{o_beta, "--beta", mk, mk},
-                        {o_r, "--r-obs", sc || kr, sc || kr},
-                        {o_a, "--a", kr, kr},
-                        {o_v, "--v", al, al},
-                        {o_sigma, "--sigma", al, false},
-                        {o_radius, "--radius", al, false}};
-    for (const Use& u : uses) {
-      if (u.opt->count() > 0 && !u.allowed) {
-        return fail(ErrorCode::kInvalidArgument,
-                    fmt::format("{} is not an option of --metric {}", u.name, metric));
-      }
-      if (u.required && u.opt->count() == 0) {
-        return fail(ErrorCode::kInvalidArgument,
-                    fmt::format("--metric {} needs {}", metric, u.name));
-      }
-    }
-    p.beta = beta;
-    p.r_obs = r_obs;
-    p.a = a;
-    p.v = v;
-    p.sigma = sigma;
-    p.radius = radius;
-    if (auto ok = p.validate(); !ok) return std::unexpected(ok.error());
-    return p;
-  }
-
-  /// \param default_tolerance used when --tolerance was not given (0: kDefaultTolerance).
-  Expected<std::unique_ptr<physics::AberrationMap>> makeMap(double default_tolerance = 0) const {
-    auto p = params();
-    if (!p) return std::unexpected(p.error());
-    auto m = physics::parseMapMethod(integrator);
-    if (!m) return std::unexpected(m.error());
-    const double tol = o_tol->count() > 0 || default_tolerance <= 0 ? tolerance : default_tolerance;
-    return physics::makeAberrationMap(*p, *m, tol);
-  }
-};
 
 std::string trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t\r");
@@ -369,6 +287,9 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   fig->add_option("--points", fig_points, "samples over [0, 180] degrees (default 721)")
       ->check(CLI::Range(2, 100000));
 
+  detail::RenderOptions render_opts;
+  CLI::App* rnd = detail::addRenderCommand(app, render_opts);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -383,6 +304,7 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
     return runLut(lut_metric, lut_opts, out, err);
   }
   if (fig->parsed()) return runFigure1(fig_dir, fig_points, out, err);
+  if (rnd->parsed()) return detail::runRender(render_opts, out, err);
   return 2;
 }
 

@@ -1,0 +1,311 @@
+#include "cli_render.h"
+
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+
+#include <charconv>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <ostream>
+#include <sstream>
+#include <vector>
+
+#include "relcam/render/keyframes.h"
+#include "relcam/render/movie.h"
+#include "relcam/render/pipeline.h"
+
+namespace relcam::cli::detail {
+
+namespace fs = std::filesystem;
+using render::Rgba;
+
+namespace {
+
+Expected<std::vector<double>> parseList(const std::string& text, std::size_t min_n,
+                                        std::size_t max_n, const char* what) {
+  std::vector<double> v;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    double x = 0;
+    auto [p, ec] = std::from_chars(item.data(), item.data() + item.size(), x);
+    if (ec != std::errc() || p != item.data() + item.size() || !std::isfinite(x)) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("{} '{}': '{}' is not a number", what, text, item));
+    }
+    v.push_back(x);
+  }
+  if (v.size() < min_n || v.size() > max_n) {
+    return fail(
+        ErrorCode::kInvalidArgument,
+        fmt::format("{} '{}' needs {} to {} comma-separated numbers", what, text, min_n, max_n));
+  }
+  return v;
+}
+
+Expected<std::pair<int, int>> parseSize(const std::string& s) {
+  const auto x = s.find('x');
+  int w = 0, h = 0;
+  if (x != std::string::npos) {
+    auto r1 = std::from_chars(s.data(), s.data() + x, w);
+    auto r2 = std::from_chars(s.data() + x + 1, s.data() + s.size(), h);
+    if (r1.ec == std::errc() && r1.ptr == s.data() + x && r2.ec == std::errc() &&
+        r2.ptr == s.data() + s.size() && w > 0 && h > 0 && w <= 16384 && h <= 16384) {
+      return std::pair{w, h};
+    }
+  }
+  return fail(ErrorCode::kInvalidArgument,
+              fmt::format("--size '{}': expected WxH, each in 1..16384", s));
+}
+
+/// Everything of a frame that the options fix, before keyframes apply.
+struct BaseFrame {
+  render::FrameRenderer::Frame frame;
+};
+
+Expected<BaseFrame> baseFrame(const RenderOptions& o) {
+  BaseFrame b;
+  auto& f = b.frame;
+  auto params = o.metric.params();
+  if (!params) return std::unexpected(params.error());
+  f.view.metric = *params;
+  auto method = physics::parseMapMethod(o.metric.integrator);
+  if (!method) return std::unexpected(method.error());
+  f.method = *method;
+  auto axis = parseList(o.axis, 2, 2, "--axis");
+  if (!axis) return std::unexpected(axis.error());
+  f.view.axis_yaw = degToRad((*axis)[0]);
+  f.view.axis_pitch = degToRad((*axis)[1]);
+  if (!o.boost.empty()) {
+    auto bst = parseList(o.boost, 3, 3, "--boost");
+    if (!bst) return std::unexpected(bst.error());
+    if (!((*bst)[0] > -1.0 && (*bst)[0] < 1.0)) {
+      return fail(ErrorCode::kInvalidArgument, "--boost: BETA must be in (-1, 1)");
+    }
+    f.view.boost =
+        render::Boost{(*bst)[0], directionFromYawPitch(degToRad((*bst)[1]), degToRad((*bst)[2]))};
+  }
+  auto proj = render::parseProjection(o.camera);
+  if (!proj) return std::unexpected(proj.error());
+  auto size = parseSize(o.size);
+  if (!size) return std::unexpected(size.error());
+  auto look = parseList(o.look, 2, 3, "--look");
+  if (!look) return std::unexpected(look.error());
+  auto& cam = f.settings.camera;
+  cam.projection = *proj;
+  cam.width = size->first;
+  cam.height = size->second;
+  cam.fov_deg = *proj == render::Projection::kEquirect ? 360.0 : o.fov_deg;
+  cam.yaw = degToRad((*look)[0]);
+  cam.pitch = degToRad((*look)[1]);
+  cam.roll = look->size() > 2 ? degToRad((*look)[2]) : 0.0;
+  if (auto ok = cam.validate(); !ok) return std::unexpected(ok.error());
+  auto filter = render::parseFilter(o.filter);
+  if (!filter) return std::unexpected(filter.error());
+  f.settings.filter = *filter;
+  auto ns = parseList(o.no_source, 3, 4, "--no-source");
+  if (!ns) return std::unexpected(ns.error());
+  f.settings.no_source = Rgba(float((*ns)[0]), float((*ns)[1]), float((*ns)[2]),
+                              ns->size() > 3 ? float((*ns)[3]) : 1.0f);
+  if (!(o.budget_px > 0.0 && o.budget_px <= 10.0)) {
+    return fail(ErrorCode::kInvalidArgument, "--budget-px must be in (0, 10]");
+  }
+  f.budget_px = o.budget_px;
+  return b;
+}
+
+render::Metadata frameMetadata(const render::FrameRenderer::Frame& f,
+                               const render::FrameRenderer::FrameReport& rep,
+                               const std::string& panorama) {
+  const auto& c = f.settings.camera;
+  return {
+      {"metric", f.view.metric.describe()},
+      {"axis_deg", fmt::format("{},{}", radToDeg(f.view.axis_yaw), radToDeg(f.view.axis_pitch))},
+      {"boost", f.view.boost ? fmt::format("{}", f.view.boost->beta) : "none"},
+      {"camera", fmt::format("{} {}x{} fov {} deg look {},{},{} deg",
+                             render::projectionName(c.projection), c.width, c.height, c.fov_deg,
+                             radToDeg(c.yaw), radToDeg(c.pitch), radToDeg(c.roll))},
+      {"filter", render::filterName(f.settings.filter)},
+      {"budget_px", fmt::format("{}", f.budget_px)},
+      {"map_method", rep.table.method},
+      {"table_hash", rep.table.param_hash.empty() ? "none" : rep.table.param_hash},
+      {"backend", rep.backend},
+      {"panorama", panorama}};
+}
+
+}  // namespace
+
+CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
+  CLI::App* r = app.add_subcommand(
+      "render",
+      "Render what an observer sees of a panorama: one frame (--out FRAME.exr|.png), or a "
+      "keyframed sequence (--frames N --out DIR/ [--movie FILE.mp4]). Angles in degrees.");
+  o.metric.add(*r);
+  r->add_option("--panorama", o.panorama,
+                "equirectangular image (EXR, HDR, PNG, JPEG; sRGB decoded to linear), or 'grid', "
+                "'grid:WIDTH' (the latitude-longitude test grid), 'directions' (RGB = source "
+                "direction)")
+      ->required();
+  r->add_option("--axis", o.axis,
+                "YAW,PITCH: the metric's axis in the scene (direction of motion, or from the hole "
+                "to the observer), default 0,0");
+  r->add_option("--boost", o.boost, "BETA,YAW,PITCH: the observer's own velocity (|BETA| < 1)");
+  r->add_option("--camera", o.camera, "pinhole | equirect | fisheye (default pinhole)");
+  r->add_option("--fov-deg", o.fov_deg, "horizontal field of view, degrees (default 90)");
+  r->add_option("--size", o.size, "WxH pixels (default 1280x720)");
+  r->add_option("--look", o.look, "YAW,PITCH[,ROLL]: camera orientation (default 0,0,0)");
+  r->add_option("--filter", o.filter,
+                "nearest | bilinear (default) | trilinear | footprint[N] | ssN (N x N samples)");
+  r->add_option("--budget-px", o.budget_px,
+                "geometric error budget in output pixels (default 0.05): sizes the table");
+  r->add_option("--backend", o.backend, "gl (OSMesa, default) | cpu (the reference renderer)");
+  r->add_option("--samples", o.samples, "cpu backend: N x N samples per pixel (default 4)")
+      ->check(CLI::Range(1, 64));
+  r->add_option("--threads", o.threads,
+                "gl: rasterizer threads (LP_NUM_THREADS), cpu: worker threads (default: all)")
+      ->check(CLI::Range(0, 64));
+  r->add_option("--exposure", o.exposure, "PNG: exposure in stops (default 0)");
+  r->add_option("--tone-map", o.tone_map, "PNG: clamp (default) | reinhard | aces");
+  r->add_option("--no-source", o.no_source,
+                "R,G,B[,A]: colour of captured or trapped rays (default 0,0,0)");
+  r->add_option("--frames", o.frames, "sequence length (0: one frame)")
+      ->check(CLI::Range(0, 100000));
+  r->add_option("--keyframe", o.keyframe,
+                "sequence keyframes NAME=VALUE@T,... with T in [0, 1]; NAME: v, beta, r-obs, a, "
+                "sigma, boost, yaw, pitch, roll, fov; linear in between, e.g. 'v=0.8@0,v=5@1'");
+  r->add_option("--fps", o.fps, "movie frame rate (default 30)")->check(CLI::Range(1.0, 240.0));
+  r->add_option("--movie", o.movie, "sequence: also encode an H.264 MP4 (ffmpeg)");
+  r->add_option("--out", o.out, "FRAME.exr or FRAME.png, or DIR/ for a sequence")->required();
+  r->add_flag("--quiet", o.quiet, "no progress lines");
+  return r;
+}
+
+int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
+  auto base = baseFrame(o);
+  if (!base) {
+    fmt::print(err, "relcam render: {}\n", base.error().describe());
+    return 2;
+  }
+  auto tm = render::parseToneMap(o.tone_map);
+  if (!tm) {
+    fmt::print(err, "relcam render: {}\n", tm.error().describe());
+    return 2;
+  }
+  render::PngOptions png{o.exposure, *tm};
+  render::Backend backend;
+  if (o.backend == "gl") {
+    backend = render::Backend::kGl;
+  } else if (o.backend == "cpu") {
+    backend = render::Backend::kCpu;
+  } else {
+    fmt::print(err, "relcam render: --backend '{}': gl or cpu\n", o.backend);
+    return 2;
+  }
+  std::optional<render::Keyframes> keys;
+  if (!o.keyframe.empty()) {
+    auto k = render::parseKeyframes(o.keyframe);
+    if (!k) {
+      fmt::print(err, "relcam render: {}\n", k.error().describe());
+      return 2;
+    }
+    keys = std::move(*k);
+  }
+  const bool sequence = o.frames > 0;
+  if (!sequence && (keys || !o.movie.empty())) {
+    fmt::print(err, "relcam render: --keyframe and --movie need --frames N\n");
+    return 2;
+  }
+  if (!sequence) {
+    const std::string ext = fs::path(o.out).extension().string();
+    if (ext != ".exr" && ext != ".png") {
+      fmt::print(err, "relcam render: --out '{}' must end in .exr or .png (or use --frames)\n",
+                 o.out);
+      return 2;
+    }
+  }
+  auto pano = render::loadPanoramaSource(o.panorama);
+  if (!pano) {
+    fmt::print(err, "relcam render: {}\n", pano.error().describe());
+    return 2;
+  }
+  render::FrameRenderer::Options ro;
+  ro.backend = backend;
+  ro.rasterizer_threads = o.threads;
+  ro.cpu_threads = o.threads;
+  ro.reference_samples = o.samples;
+  auto renderer = render::FrameRenderer::create(std::move(*pano), ro);
+  if (!renderer) {
+    fmt::print(err, "relcam render: {}\n", renderer.error().describe());
+    return 1;
+  }
+  if (!sequence) {
+    render::FrameRenderer::FrameReport rep;
+    auto img = (*renderer)->render(base->frame, &rep);
+    if (!img) {
+      fmt::print(err, "relcam render: {}\n", img.error().describe());
+      return 1;
+    }
+    if (auto ok = render::writeImage(o.out, *img, frameMetadata(base->frame, rep, o.panorama), png);
+        !ok) {
+      fmt::print(err, "relcam render: {}\n", ok.error().describe());
+      return 1;
+    }
+    if (!o.quiet) {
+      fmt::print(err,
+                 "relcam render: {} ({}x{}, {}, {}) table {} in {:.1f} ms ({} texels, error {:.2g} "
+                 "rad), frame {:.1f} ms\n",
+                 o.out, img->width, img->height, render::filterName(base->frame.settings.filter),
+                 rep.backend, rep.table.method, rep.table.table_ms + rep.table.resample_ms,
+                 rep.table.texels, rep.table.table_error_rad + rep.table.gpu_error_rad,
+                 rep.total_ms);
+    }
+    fmt::print(out, "{}\n", o.out);
+    return 0;
+  }
+  // A sequence: numbered frames in DIR, then optionally a movie.
+  const fs::path dir(o.out);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) {
+    fmt::print(err, "relcam render: cannot create {}: {}\n", dir.string(), ec.message());
+    return 1;
+  }
+  for (int k = 0; k < o.frames; ++k) {
+    const double t = o.frames > 1 ? double(k) / (o.frames - 1) : 0.0;
+    render::FrameRenderer::Frame f = base->frame;
+    if (keys) {
+      if (auto ok = render::applyKeyframes(*keys, t, f); !ok) {
+        fmt::print(err, "relcam render: frame {}: {}\n", k, ok.error().describe());
+        return 2;
+      }
+    }
+    render::FrameRenderer::FrameReport rep;
+    auto img = (*renderer)->render(f, &rep);
+    if (!img) {
+      fmt::print(err, "relcam render: frame {}: {}\n", k, img.error().describe());
+      return 1;
+    }
+    const fs::path path = dir / fmt::format("frame_{:05d}.png", k);
+    if (auto ok = render::writePng(path, *img, png); !ok) {
+      fmt::print(err, "relcam render: {}\n", ok.error().describe());
+      return 1;
+    }
+    if (!o.quiet) {
+      fmt::print(err, "relcam render: frame {}/{} t={:.3f} {} {:.1f} ms\n", k + 1, o.frames, t,
+                 f.view.metric.describe(), rep.total_ms);
+    }
+  }
+  if (!o.movie.empty()) {
+    auto ok = render::encodeMovie(dir / "frame_%05d.png", o.fps, o.movie);
+    if (!ok) {
+      fmt::print(err, "relcam render: {}\n", ok.error().describe());
+      return 1;
+    }
+    fmt::print(out, "{}\n", o.movie);
+  }
+  fmt::print(out, "{}\n", dir.string());
+  return 0;
+}
+
+}  // namespace relcam::cli::detail

@@ -1,0 +1,25 @@
+#pragma once
+// `relcam render`: frames and sequences of the relativistic view of a panorama.
+#include <CLI/CLI.hpp>
+#include <iosfwd>
+#include <string>
+
+#include "metric_options.h"
+
+namespace relcam::cli::detail {
+
+struct RenderOptions {
+  MetricOptions metric;
+  std::string panorama, axis = "0,0", boost, camera = "pinhole", size = "1280x720", look = "0,0,0",
+                        filter = "bilinear", out, keyframe, movie, backend = "gl",
+                        tone_map = "clamp", no_source = "0,0,0";
+  double fov_deg = 90.0, budget_px = 0.05, exposure = 0.0, fps = 30.0;
+  int frames = 0, samples = 4, threads = 0;
+  bool quiet = false;
+};
+
+/// Adds the `render` subcommand with its options bound to `o`.
+CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o);
+int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err);
+
+}  // namespace relcam::cli::detail

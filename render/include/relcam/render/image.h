@@ -1,0 +1,75 @@
+#pragma once
+// Float RGBA images and their files: loading any OpenImageIO format (8-bit sRGB decoded to
+// linear), writing linear EXR with metadata and tone-mapped sRGB PNG, both atomically.
+
+#include <cstddef>
+#include <filesystem>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "relcam/common/error.h"
+
+namespace relcam::render {
+
+/// Linear RGBA, 32-bit float, row-major, row 0 at the top. Alpha is coverage.
+struct Image {
+  int width = 0, height = 0;
+  std::vector<float> rgba;
+
+  Image() = default;
+  Image(int w, int h) : width(w), height(h), rgba(std::size_t(w) * std::size_t(h) * 4, 0.0f) {}
+  [[nodiscard]] float* px(int x, int y) { return &rgba[(std::size_t(y) * width + x) * 4]; }
+  [[nodiscard]] const float* px(int x, int y) const {
+    return &rgba[(std::size_t(y) * width + x) * 4];
+  }
+  [[nodiscard]] bool empty() const { return width <= 0 || height <= 0; }
+};
+
+/// Limits for untrusted image files.
+inline constexpr int kMaxImageSide = 32768;
+
+/// Loads an image. 8-bit and 16-bit integer files are taken as sRGB unless their metadata says
+/// linear; float files as linear Rec.709. Missing alpha becomes 1.
+[[nodiscard]] Expected<Image> loadImage(const std::filesystem::path& path);
+
+using Metadata = std::vector<std::pair<std::string, std::string>>;
+
+/// Linear EXR (half or float), metadata as string attributes; written atomically.
+[[nodiscard]] Expected<void> writeExr(const std::filesystem::path& path, const Image& image,
+                                      const Metadata& metadata = {}, bool half = true);
+
+enum class ToneMap { kClamp, kReinhard, kAcesFilmic };
+[[nodiscard]] Expected<ToneMap> parseToneMap(std::string_view name);
+
+struct PngOptions {
+  double exposure_ev = 0.0;  ///< linear values are scaled by 2^exposure before tone mapping
+  ToneMap tone_map = ToneMap::kClamp;
+};
+
+/// 8-bit sRGB PNG (RGBA) after exposure and tone mapping; written atomically.
+[[nodiscard]] Expected<void> writePng(const std::filesystem::path& path, const Image& image,
+                                      const PngOptions& options = {});
+
+/// Writes EXR or PNG by extension (.exr, .png).
+[[nodiscard]] Expected<void> writeImage(const std::filesystem::path& path, const Image& image,
+                                        const Metadata& metadata, const PngOptions& png);
+
+/// sRGB transfer functions (IEC 61966-2-1).
+[[nodiscard]] float srgbToLinear(float v);
+[[nodiscard]] float linearToSrgb(float v);
+
+/// Peak signal-to-noise ratio (dB) of the RGB channels after clamping to [0, peak], and the
+/// mean structural similarity of their luma (8x8 windows); both over pixels where `mask` (if
+/// non-empty) is non-zero.
+struct Quality {
+  double psnr_db = 0.0, ssim = 0.0, rmse = 0.0;
+  std::size_t pixels = 0;
+};
+[[nodiscard]] Quality compareImages(const Image& test, const Image& reference, double peak = 1.0,
+                                    const std::vector<unsigned char>& mask = {});
+
+/// Number of pixels with a NaN or infinite channel.
+[[nodiscard]] std::size_t countNonFinite(const Image& image);
+
+}  // namespace relcam::render

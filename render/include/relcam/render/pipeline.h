@@ -1,0 +1,99 @@
+#pragma once
+// One frame from start to end: the panorama (a file or procedural), the map's GPU table sized
+// to the error budget, and a backend (OpenGL through OSMesa, or the CPU reference).
+
+#include <memory>
+#include <optional>
+#include <string>
+
+#include "relcam/physics/aberration.h"
+#include "relcam/physics/lut.h"
+#include "relcam/render/camera.h"
+#include "relcam/render/cpu_renderer.h"
+#include "relcam/render/gl_backend.h"
+#include "relcam/render/image.h"
+#include "relcam/render/panorama.h"
+#include "relcam/render/view_map.h"
+
+namespace relcam::render {
+
+/// A panorama source: an image file, or "grid" / "grid:WIDTH" (the test grid) or
+/// "directions" (RGB = direction; exact, for geometry checks).
+struct PanoramaSource {
+  std::string spec;
+  Image equirect;      ///< empty for "directions"
+  bool exact = false;  ///< procedural content evaluated per direction
+  GridSpec grid;
+  bool is_grid = false;
+  [[nodiscard]] Rgba sample(const Vec3& d) const;
+  [[nodiscard]] CubeFaces cube(int face_size) const;
+  /// Face size for the GL backend: width/4 of the equirect (1024 for exact content).
+  [[nodiscard]] int faceSize() const;
+};
+[[nodiscard]] Expected<PanoramaSource> loadPanoramaSource(const std::string& spec);
+
+/// The direction budget (rad) for `budget_px` output pixels of `camera`.
+[[nodiscard]] double cameraBudgetRad(const OutputCamera& camera, double budget_px);
+
+/// The GPU table for a metric within `budget_rad`: the closed form for flat space, otherwise an
+/// adaptive aberration table at half the budget resampled for the GPU within the other half.
+struct TableReport {
+  std::string method;
+  double table_ms = 0.0, resample_ms = 0.0;
+  double table_error_rad = 0.0, gpu_error_rad = 0.0;
+  int texels = 0;
+  std::string param_hash;
+};
+[[nodiscard]] Expected<GpuTable> makeGpuTable(const physics::MetricParams& params,
+                                              physics::MapMethod method, double budget_rad,
+                                              TableReport* report = nullptr);
+
+/// The exact map for the CPU reference: the closed form, or for metrics without one an
+/// adaptive table at `budget_rad` / 100 (interpolation error far below a pixel; a per-sample
+/// ODE solve would cost minutes per frame).
+[[nodiscard]] Expected<PolarMap> makeReferenceMap(const physics::MetricParams& params,
+                                                  physics::MapMethod method, double budget_rad);
+
+enum class Backend { kGl, kCpu };
+
+/// Renders frames of one panorama with one backend; tables are cached by their parameters.
+class FrameRenderer {
+ public:
+  struct Options {
+    Backend backend = Backend::kGl;
+    int rasterizer_threads = 0;  ///< GL: LP_NUM_THREADS (0: llvmpipe's default)
+    int reference_samples = 4;   ///< CPU: N x N samples per pixel
+    int cpu_threads = 0;
+  };
+  [[nodiscard]] static Expected<std::unique_ptr<FrameRenderer>> create(PanoramaSource panorama,
+                                                                       const Options& options);
+  ~FrameRenderer();
+
+  struct Frame {
+    ViewSpec view;
+    physics::MapMethod method = physics::MapMethod::kAuto;
+    FrameSettings settings;
+    double budget_px = 0.05;
+  };
+  struct FrameReport {
+    TableReport table;
+    FrameTiming timing;
+    double total_ms = 0.0;
+    std::string backend;
+  };
+  [[nodiscard]] Expected<Image> render(const Frame& frame, FrameReport* report = nullptr);
+  [[nodiscard]] const PanoramaSource& panorama() const { return panorama_; }
+  [[nodiscard]] std::string describeBackend() const;
+
+ private:
+  FrameRenderer(PanoramaSource p, const Options& o) : panorama_(std::move(p)), options_(o) {}
+  PanoramaSource panorama_;
+  Options options_;
+  std::unique_ptr<GlContext> context_;
+  std::unique_ptr<GlRenderer> gl_;
+  std::string cached_key_;
+  GpuTable cached_table_;
+  TableReport cached_report_;
+};
+
+}  // namespace relcam::render

@@ -1,0 +1,369 @@
+#include <glad/gl.h>
+//
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+
+#include "gl_loader.h"
+#include "relcam/render/gl_backend.h"
+
+namespace relcam::render {
+
+namespace detail {
+extern const std::string_view kVertexShader;
+extern const std::string_view kFragmentShader;
+
+namespace {
+ProcLoader g_loader = nullptr;
+GLADapiproc loadProc(const char* name) { return reinterpret_cast<GLADapiproc>(g_loader(name)); }
+}  // namespace
+
+Expected<void> loadGl(ProcLoader loader) {
+  g_loader = loader;
+  const int version = gladLoadGL(&loadProc);
+  if (version == 0) return fail(ErrorCode::kUnsupported, "could not load OpenGL functions");
+  if (GLAD_VERSION_MAJOR(version) < 4 ||
+      (GLAD_VERSION_MAJOR(version) == 4 && GLAD_VERSION_MINOR(version) < 5)) {
+    return fail(ErrorCode::kUnsupported,
+                fmt::format("OpenGL 4.5 core is needed; the context offers {}.{}",
+                            GLAD_VERSION_MAJOR(version), GLAD_VERSION_MINOR(version)));
+  }
+  return {};
+}
+
+std::string glDescribe() {
+  auto str = [](GLenum e) {
+    const auto* s = reinterpret_cast<const char*>(glGetString(e));
+    return std::string(s ? s : "?");
+  };
+  return fmt::format("{} / {}", str(GL_RENDERER), str(GL_VERSION));
+}
+}  // namespace detail
+
+std::string_view fragmentShaderSource() { return detail::kFragmentShader; }
+
+Expected<FilterSpec> parseFilter(std::string_view name) {
+  FilterSpec f;
+  auto number = [&](std::string_view digits, int lo, int hi) -> Expected<int> {
+    int v = 0;
+    auto [p, ec] = std::from_chars(digits.data(), digits.data() + digits.size(), v);
+    if (ec != std::errc() || p != digits.data() + digits.size() || v < lo || v > hi) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("filter '{}': the number must be in {}..{}", name, lo, hi));
+    }
+    return v;
+  };
+  if (name == "nearest") {
+    f.filter = Filter::kNearest;
+  } else if (name == "bilinear") {
+    f.filter = Filter::kBilinear;
+  } else if (name == "trilinear") {
+    f.filter = Filter::kTrilinear;
+  } else if (name.starts_with("footprint")) {
+    f.filter = Filter::kFootprint;
+    if (name.size() > 9) {
+      auto n = number(name.substr(9), 2, 64);
+      if (!n) return std::unexpected(n.error());
+      f.max_taps = *n;
+    }
+  } else if (name.starts_with("ss") && name.size() > 2) {
+    f.filter = Filter::kSupersample;
+    auto n = number(name.substr(2), 1, 16);
+    if (!n) return std::unexpected(n.error());
+    f.supersample = *n;
+  } else {
+    return fail(ErrorCode::kInvalidArgument,
+                fmt::format("unknown filter '{}' (nearest, bilinear, trilinear, footprint[N], "
+                            "ssN)",
+                            name));
+  }
+  return f;
+}
+
+std::string filterName(const FilterSpec& f) {
+  switch (f.filter) {
+    case Filter::kNearest: return "nearest";
+    case Filter::kBilinear: return "bilinear";
+    case Filter::kTrilinear: return "trilinear";
+    case Filter::kFootprint: return fmt::format("footprint{}", f.max_taps);
+    case Filter::kSupersample: return fmt::format("ss{}", f.supersample);
+  }
+  return "?";
+}
+
+struct GlRenderer::Impl {
+  GLuint program = 0, vao = 0;
+  GLuint cube = 0, samplers[3] = {0, 0, 0};  // nearest, linear, mipmapped
+  GLuint table_buffer = 0, table_texture = 0;
+  GLuint fbo = 0, colour = 0;
+  int fbo_w = 0, fbo_h = 0;
+  bool have_panorama = false, have_view = false;
+
+  ~Impl() {
+    if (program) glDeleteProgram(program);
+    if (vao) glDeleteVertexArrays(1, &vao);
+    if (cube) glDeleteTextures(1, &cube);
+    glDeleteSamplers(3, samplers);
+    if (table_texture) glDeleteTextures(1, &table_texture);
+    if (table_buffer) glDeleteBuffers(1, &table_buffer);
+    if (colour) glDeleteTextures(1, &colour);
+    if (fbo) glDeleteFramebuffers(1, &fbo);
+  }
+
+  GLint loc(const char* name) const { return glGetUniformLocation(program, name); }
+};
+
+namespace {
+
+Expected<GLuint> compile(GLenum type, std::string_view src) {
+  GLuint s = glCreateShader(type);
+  const char* text = src.data();
+  const GLint len = GLint(src.size());
+  glShaderSource(s, 1, &text, &len);
+  glCompileShader(s);
+  GLint ok = 0;
+  glGetShaderiv(s, GL_COMPILE_STATUS, &ok);
+  if (!ok) {
+    char log[4096];
+    GLsizei n = 0;
+    glGetShaderInfoLog(s, sizeof log, &n, log);
+    glDeleteShader(s);
+    return fail(ErrorCode::kUnsupported, fmt::format("shader compilation failed: {}",
+                                                     std::string_view(log, std::size_t(n))));
+  }
+  return s;
+}
+
+std::string glErrors() {
+  std::string out;
+  for (GLenum e = glGetError(); e != GL_NO_ERROR; e = glGetError()) {
+    out += fmt::format("{}0x{:04x}", out.empty() ? "" : ", ", e);
+  }
+  return out;
+}
+
+}  // namespace
+
+GlRenderer::GlRenderer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+GlRenderer::~GlRenderer() = default;
+
+Expected<std::unique_ptr<GlRenderer>> GlRenderer::create() {
+  auto impl = std::make_unique<Impl>();
+  auto vs = compile(GL_VERTEX_SHADER, detail::kVertexShader);
+  if (!vs) return std::unexpected(vs.error());
+  auto fs = compile(GL_FRAGMENT_SHADER, detail::kFragmentShader);
+  if (!fs) {
+    glDeleteShader(*vs);
+    return std::unexpected(fs.error());
+  }
+  impl->program = glCreateProgram();
+  glAttachShader(impl->program, *vs);
+  glAttachShader(impl->program, *fs);
+  glLinkProgram(impl->program);
+  glDeleteShader(*vs);
+  glDeleteShader(*fs);
+  GLint ok = 0;
+  glGetProgramiv(impl->program, GL_LINK_STATUS, &ok);
+  if (!ok) {
+    char log[4096];
+    GLsizei n = 0;
+    glGetProgramInfoLog(impl->program, sizeof log, &n, log);
+    return fail(ErrorCode::kUnsupported,
+                fmt::format("shader link failed: {}", std::string_view(log, std::size_t(n))));
+  }
+  glGenVertexArrays(1, &impl->vao);
+  glGenSamplers(3, impl->samplers);
+  const GLenum min_filters[3] = {GL_NEAREST, GL_LINEAR, GL_LINEAR_MIPMAP_LINEAR};
+  for (int i = 0; i < 3; ++i) {
+    glSamplerParameteri(impl->samplers[i], GL_TEXTURE_MIN_FILTER, GLint(min_filters[i]));
+    glSamplerParameteri(impl->samplers[i], GL_TEXTURE_MAG_FILTER, i == 0 ? GL_NEAREST : GL_LINEAR);
+    glSamplerParameteri(impl->samplers[i], GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glSamplerParameteri(impl->samplers[i], GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  }
+  glEnable(GL_TEXTURE_CUBE_MAP_SEAMLESS);
+  if (auto e = glErrors(); !e.empty()) {
+    return fail(ErrorCode::kUnsupported, fmt::format("OpenGL set-up failed: {}", e));
+  }
+  return std::unique_ptr<GlRenderer>(new GlRenderer(std::move(impl)));
+}
+
+Expected<void> GlRenderer::setPanorama(const CubeFaces& faces, bool full_float) {
+  const int n = faces[0].width;
+  GLint max_size = 0;
+  glGetIntegerv(GL_MAX_CUBE_MAP_TEXTURE_SIZE, &max_size);
+  if (n < 1 || n > max_size) {
+    return fail(ErrorCode::kUnsupported,
+                fmt::format("cube face of {} texels outside 1..{}", n, max_size));
+  }
+  for (const Image& f : faces) {
+    if (f.width != n || f.height != n) {
+      return fail(ErrorCode::kInvalidArgument, "cube faces must be square and of equal size");
+    }
+  }
+  if (impl_->cube) glDeleteTextures(1, &impl_->cube);
+  glGenTextures(1, &impl_->cube);
+  glBindTexture(GL_TEXTURE_CUBE_MAP, impl_->cube);
+  const int levels = 1 + int(std::floor(std::log2(double(n))));
+  glTexStorage2D(GL_TEXTURE_CUBE_MAP, levels, full_float ? GL_RGBA32F : GL_RGBA16F, n, n);
+  for (int f = 0; f < 6; ++f) {
+    glTexSubImage2D(GLenum(GL_TEXTURE_CUBE_MAP_POSITIVE_X + f), 0, 0, 0, n, n, GL_RGBA, GL_FLOAT,
+                    faces[std::size_t(f)].rgba.data());
+  }
+  glGenerateMipmap(GL_TEXTURE_CUBE_MAP);
+  if (auto e = glErrors(); !e.empty()) {
+    return fail(ErrorCode::kUnsupported, fmt::format("panorama upload failed: {}", e));
+  }
+  impl_->have_panorama = true;
+  return {};
+}
+
+Expected<void> GlRenderer::setView(const GpuTable& table, const ViewSpec& spec) {
+  Impl& m = *impl_;
+  glUseProgram(m.program);
+  const MetricFrame frame = MetricFrame::fromAxis(spec.axis_yaw, spec.axis_pitch);
+  glUniform3f(m.loc("u_axis"), float(frame.a.x()), float(frame.a.y()), float(frame.a.z()));
+  if (spec.boost && spec.boost->beta != 0.0) {
+    const double beta = spec.boost->beta, omb = 1.0 - beta;
+    const Vec3 b = spec.boost->direction.normalized();
+    glUniform1i(m.loc("u_boost"), 1);
+    glUniform3f(m.loc("u_boost_dir"), float(b.x()), float(b.y()), float(b.z()));
+    glUniform1f(m.loc("u_beta"), float(beta));
+    glUniform1f(m.loc("u_one_minus_beta"), float(omb));
+    glUniform1f(m.loc("u_gamma"), float(1.0 / std::sqrt(omb * (1.0 + beta))));
+  } else {
+    glUniform1i(m.loc("u_boost"), 0);
+  }
+  if (table.sr_beta) {
+    const double beta = *table.sr_beta;
+    glUniform1i(m.loc("u_map"), 1);
+    glUniform1f(m.loc("u_sr_beta"), float(beta));
+    glUniform1f(m.loc("u_sr_one_minus_beta"), float(1.0 - beta));
+    glUniform1f(m.loc("u_sr_gamma"), float(1.0 / std::sqrt((1.0 - beta) * (1.0 + beta))));
+    glUniform1i(m.loc("u_nseg"), 0);
+  } else {
+    if (table.segments.size() > std::size_t(kMaxGpuSegments) || table.texels.empty()) {
+      return fail(ErrorCode::kInvalidArgument, "GPU table: no texels or too many segments");
+    }
+    glUniform1i(m.loc("u_map"), 0);
+    float seg0[4 * kMaxGpuSegments] = {}, seg1[4 * kMaxGpuSegments] = {};
+    int escaped[kMaxGpuSegments] = {};
+    for (std::size_t k = 0; k < table.segments.size(); ++k) {
+      const GpuSegment& s = table.segments[k];
+      seg0[4 * k + 0] = float(s.c_lo);
+      seg0[4 * k + 1] = float(s.c_hi);
+      seg0[4 * k + 2] = float(s.edge_pole_distance);
+      seg0[4 * k + 3] =
+          float(s.coord == GpuCoord::kLogEdge ? (s.c_edge < 0.0 ? 2 : 3) : int(s.coord));
+      seg1[4 * k + 0] = float(s.coord0);
+      seg1[4 * k + 1] = float(s.inv_step);
+      seg1[4 * k + 2] = float(s.first);
+      seg1[4 * k + 3] = float(s.count);
+      escaped[k] = s.status == physics::RayStatus::kEscaped ? 1 : 0;
+    }
+    const auto nseg = GLsizei(table.segments.size());
+    glUniform1i(m.loc("u_nseg"), nseg);
+    glUniform4fv(m.loc("u_seg0"), kMaxGpuSegments, seg0);
+    glUniform4fv(m.loc("u_seg1"), kMaxGpuSegments, seg1);
+    glUniform1iv(m.loc("u_seg_escaped"), kMaxGpuSegments, escaped);
+    if (!m.table_buffer) glGenBuffers(1, &m.table_buffer);
+    glBindBuffer(GL_TEXTURE_BUFFER, m.table_buffer);
+    glBufferData(GL_TEXTURE_BUFFER, GLsizeiptr(table.texels.size() * sizeof(float)),
+                 table.texels.data(), GL_STATIC_DRAW);
+    if (!m.table_texture) glGenTextures(1, &m.table_texture);
+    glBindTexture(GL_TEXTURE_BUFFER, m.table_texture);
+    glTexBuffer(GL_TEXTURE_BUFFER, GL_RGBA32F, m.table_buffer);
+  }
+  if (auto e = glErrors(); !e.empty()) {
+    return fail(ErrorCode::kUnsupported, fmt::format("table upload failed: {}", e));
+  }
+  m.have_view = true;
+  return {};
+}
+
+Expected<void> GlRenderer::draw(const FrameSettings& s, int viewport_w, int viewport_h) {
+  Impl& m = *impl_;
+  if (!m.have_panorama || !m.have_view) {
+    return fail(ErrorCode::kInvalidArgument, "draw: panorama and view must be set first");
+  }
+  if (auto ok = s.camera.validate(); !ok) return ok;
+  glUseProgram(m.program);
+  glViewport(0, 0, viewport_w, viewport_h);
+  glUniform2f(m.loc("u_size"), float(s.camera.width), float(s.camera.height));
+  glUniform2f(m.loc("u_origin"), 0.0f, 0.0f);
+  glUniform1i(m.loc("u_projection"), int(s.camera.projection));
+  glUniform1f(m.loc("u_focal"), float(s.camera.focalPx()));
+  const Eigen::Matrix3f r = s.camera.toWorld().cast<float>();
+  glUniformMatrix3fv(m.loc("u_cam_to_world"), 1, GL_FALSE, r.data());  // column-major
+  glUniform1i(m.loc("u_filter"), int(s.filter.filter));
+  glUniform1i(m.loc("u_ss"), std::max(1, s.filter.supersample));
+  glUniform1i(m.loc("u_max_taps"), std::max(2, s.filter.max_taps));
+  glUniform1f(m.loc("u_lod_scale"), float(std::exp2(s.lod_bias)));
+  glUniform4f(m.loc("u_no_source"), s.no_source.x(), s.no_source.y(), s.no_source.z(),
+              s.no_source.w());
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_CUBE_MAP, m.cube);
+  const int sampler =
+      s.filter.filter == Filter::kNearest                                                ? 0
+      : (s.filter.filter == Filter::kTrilinear || s.filter.filter == Filter::kFootprint) ? 2
+                                                                                         : 1;
+  glBindSampler(0, m.samplers[sampler]);
+  glUniform1i(m.loc("u_pano"), 0);
+  glActiveTexture(GL_TEXTURE1);
+  glBindTexture(GL_TEXTURE_BUFFER, m.table_texture);
+  glUniform1i(m.loc("u_table"), 1);
+  glBindVertexArray(m.vao);
+  glDrawArrays(GL_TRIANGLES, 0, 3);
+  if (auto e = glErrors(); !e.empty()) {
+    return fail(ErrorCode::kUnsupported, fmt::format("draw failed: {}", e));
+  }
+  return {};
+}
+
+Expected<Image> GlRenderer::render(const FrameSettings& s, FrameTiming* timing) {
+  Impl& m = *impl_;
+  const int w = s.camera.width, h = s.camera.height;
+  if (auto ok = s.camera.validate(); !ok) return std::unexpected(ok.error());
+  if (m.fbo_w != w || m.fbo_h != h) {
+    if (m.colour) glDeleteTextures(1, &m.colour);
+    if (!m.fbo) glGenFramebuffers(1, &m.fbo);
+    glGenTextures(1, &m.colour);
+    glBindTexture(GL_TEXTURE_2D, m.colour);
+    glTexStorage2D(GL_TEXTURE_2D, 1, GL_RGBA32F, w, h);
+    glBindFramebuffer(GL_FRAMEBUFFER, m.fbo);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, m.colour, 0);
+    if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE) {
+      return fail(ErrorCode::kUnsupported, "float framebuffer incomplete");
+    }
+    m.fbo_w = w;
+    m.fbo_h = h;
+  }
+  glBindFramebuffer(GL_FRAMEBUFFER, m.fbo);
+  using Clock = std::chrono::steady_clock;
+  const auto t0 = Clock::now();
+  if (auto ok = draw(s, w, h); !ok) return std::unexpected(ok.error());
+  glFinish();
+  const auto t1 = Clock::now();
+  Image out(w, h);
+  std::vector<float> rows(std::size_t(w) * h * 4);
+  glPixelStorei(GL_PACK_ALIGNMENT, 4);
+  glReadPixels(0, 0, w, h, GL_RGBA, GL_FLOAT, rows.data());
+  for (int y = 0; y < h; ++y) {  // GL's row 0 is the bottom
+    std::memcpy(out.px(0, y), &rows[std::size_t(h - 1 - y) * w * 4], std::size_t(w) * 16);
+  }
+  const auto t2 = Clock::now();
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  if (auto e = glErrors(); !e.empty()) {
+    return fail(ErrorCode::kUnsupported, fmt::format("readback failed: {}", e));
+  }
+  if (timing) {
+    timing->draw_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+    timing->readback_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
+  }
+  return out;
+}
+
+}  // namespace relcam::render

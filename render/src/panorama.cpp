@@ -1,0 +1,131 @@
+#include "relcam/render/panorama.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace relcam::render {
+
+Rgba sampleEquirect(const Image& img, const Vec3& direction) {
+  const Eigen::Vector2d uv = equirectFromDirection(direction);
+  const double x = uv.x() * img.width - 0.5, y = uv.y() * img.height - 0.5;
+  const double fx = std::floor(x), fy = std::floor(y);
+  const double tx = x - fx, ty = y - fy;
+  auto wrap = [&](long i) {
+    i %= img.width;
+    return int(i < 0 ? i + img.width : i);
+  };
+  auto clampy = [&](long j) { return int(std::clamp<long>(j, 0, img.height - 1)); };
+  const int x0 = wrap(long(fx)), x1 = wrap(long(fx) + 1);
+  const int y0 = clampy(long(fy)), y1 = clampy(long(fy) + 1);
+  auto at = [&](int xi, int yi) { return Eigen::Map<const Rgba>(img.px(xi, yi)); };
+  const float wx = float(tx), wy = float(ty);
+  return (1 - wy) * ((1 - wx) * at(x0, y0) + wx * at(x1, y0)) +
+         wy * ((1 - wx) * at(x0, y1) + wx * at(x1, y1));
+}
+
+Vec3 cubeFaceDirection(int face, double s, double t) {
+  const double sc = 2.0 * s - 1.0, tc = 2.0 * t - 1.0;
+  Vec3 r;
+  switch (face) {
+    case 0: r = {1.0, -tc, -sc}; break;
+    case 1: r = {-1.0, -tc, sc}; break;
+    case 2: r = {sc, 1.0, tc}; break;
+    case 3: r = {sc, -1.0, -tc}; break;
+    case 4: r = {sc, -tc, 1.0}; break;
+    default: r = {-sc, -tc, -1.0}; break;
+  }
+  return r.normalized();
+}
+
+CubeFaces cubeFromFunction(int n, const std::function<Rgba(const Vec3&)>& fn) {
+  CubeFaces faces;
+  for (int f = 0; f < 6; ++f) {
+    faces[f] = Image(n, n);
+    for (int j = 0; j < n; ++j) {
+      for (int i = 0; i < n; ++i) {
+        const Rgba c = fn(cubeFaceDirection(f, (i + 0.5) / n, (j + 0.5) / n));
+        std::copy(c.data(), c.data() + 4, faces[f].px(i, j));
+      }
+    }
+  }
+  return faces;
+}
+
+CubeFaces cubeFromEquirect(const Image& equirect, int n) {
+  CubeFaces faces;
+  for (int f = 0; f < 6; ++f) {
+    faces[f] = Image(n, n);
+    for (int j = 0; j < n; ++j) {
+      for (int i = 0; i < n; ++i) {
+        Rgba sum = Rgba::Zero();
+        for (int k = 0; k < 4; ++k) {
+          const double s = (i + 0.25 + 0.5 * (k & 1)) / n, t = (j + 0.25 + 0.5 * (k >> 1)) / n;
+          sum += sampleEquirect(equirect, cubeFaceDirection(f, s, t));
+        }
+        sum *= 0.25f;
+        std::copy(sum.data(), sum.data() + 4, faces[f].px(i, j));
+      }
+    }
+  }
+  return faces;
+}
+
+Rgba gridColour(const Vec3& d, const GridSpec& spec) {
+  constexpr double kPi = std::numbers::pi;
+  const double step = degToRad(spec.spacing_deg), sigma = degToRad(spec.line_sigma_deg);
+  const YawPitch yp = yawPitchFromDirection(d);
+  auto line = [&](double dist) { return std::exp(-0.5 * (dist / sigma) * (dist / sigma)); };
+  // Meridian: the plane through the poles at yaw_k; distance asin(|d . normal|).
+  const double k = std::round(yp.yaw / step);
+  const double yaw_k = k * step;
+  const Vec3 normal(std::sin(yaw_k), std::cos(yaw_k), 0.0);  // normal of the meridian plane
+  const double dm = std::asin(std::min(1.0, std::abs(d.normalized().dot(normal))));
+  // Fade meridians near the poles, where they converge (avoid a solid cap).
+  const double meridian = line(dm) * std::min(1.0, std::cos(yp.pitch) / std::sin(4 * sigma));
+  const double dp = std::abs(yp.pitch - std::round(yp.pitch / step) * step);
+  const double parallel = line(dp);
+  double circle = 0.0;
+  if (spec.tilted_circles) {
+    for (double tilt : {30.0, 60.0, 80.0}) {
+      const double t = degToRad(tilt);
+      const Vec3 n(0.0, -std::sin(t), std::cos(t));  // great circle through yaw 0 and 180
+      circle = std::max(circle, line(std::asin(std::min(1.0, std::abs(d.normalized().dot(n))))));
+    }
+  }
+  const double east = std::clamp(0.5 + yaw_k / (2 * kPi), 0.0, 1.0);
+  Rgba c(0.05f, 0.05f, 0.05f, 1.0f);
+  c.x() += float(meridian * (0.2 + 0.8 * east) + circle);
+  c.y() += float(parallel + circle);
+  c.z() += float(meridian * (0.2 + 0.8 * (1.0 - east)) + circle);
+  return c;
+}
+
+Image makeGridPanorama(int width, const GridSpec& spec) {
+  const int height = std::max(1, width / 2);
+  Image img(width, height);
+  for (int j = 0; j < height; ++j) {
+    for (int i = 0; i < width; ++i) {
+      const Rgba c = gridColour(directionFromEquirect((i + 0.5) / width, (j + 0.5) / height), spec);
+      std::copy(c.data(), c.data() + 4, img.px(i, j));
+    }
+  }
+  return img;
+}
+
+Image halve(const Image& image) {
+  Image out(std::max(1, image.width / 2), std::max(1, image.height / 2));
+  for (int j = 0; j < out.height; ++j) {
+    for (int i = 0; i < out.width; ++i) {
+      for (int c = 0; c < 4; ++c) {
+        const int x = std::min(2 * i, image.width - 1), y = std::min(2 * j, image.height - 1);
+        const int x1 = std::min(x + 1, image.width - 1), y1 = std::min(y + 1, image.height - 1);
+        out.px(i, j)[c] = 0.25f * (image.px(x, y)[c] + image.px(x1, y)[c] + image.px(x, y1)[c] +
+                                   image.px(x1, y1)[c]);
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace relcam::render

@@ -1,0 +1,10 @@
+if(TARGET relcam_spectral AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/spectral_test.cpp)
+  relcam_add_test(relcam_spectral_test LABELS unit
+    SOURCES spectral_test.cpp LIBS relcam::spectral)
+endif()
+
+relcam_add_test(relcam_gl_geometry_test LABELS integration
+  SOURCES gl_geometry_test.cpp LIBS relcam::render)
+
+relcam_add_test(relcam_view_map_test LABELS unit
+  SOURCES view_map_test.cpp LIBS relcam::render)
