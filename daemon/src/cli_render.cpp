@@ -112,6 +112,8 @@ Expected<BaseFrame> baseFrame(const RenderOptions& o) {
     return fail(ErrorCode::kInvalidArgument, "--budget-px must be in (0, 10]");
   }
   f.budget_px = o.budget_px;
+  f.settings.doppler = o.doppler;
+  f.settings.searchlight = !o.no_searchlight;
   return b;
 }
 
@@ -177,6 +179,11 @@ CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
   r->add_option("--fps", o.fps, "movie frame rate (default 30)")->check(CLI::Range(1.0, 240.0));
   r->add_option("--movie", o.movie, "sequence: also encode an H.264 MP4 (ffmpeg)");
   r->add_option("--out", o.out, "FRAME.exr or FRAME.png, or DIR/ for a sequence")->required();
+  r->add_flag("--doppler", o.doppler,
+              "Doppler and gravitational colour shift with the searchlight effect (ratio^4 "
+              "radiance), from the table's freq_ratio; see docs/colour.md");
+  r->add_flag("--no-searchlight", o.no_searchlight,
+              "with --doppler: shift colours but keep the bolometric radiance");
   r->add_flag("--quiet", o.quiet, "no progress lines");
   return r;
 }

@@ -15,7 +15,7 @@ struct RenderOptions {
                         tone_map = "clamp", no_source = "0,0,0";
   double fov_deg = 90.0, budget_px = 0.05, exposure = 0.0, fps = 30.0;
   int frames = 0, samples = 4, threads = 0;
-  bool quiet = false;
+  bool quiet = false, doppler = false, no_searchlight = false;
 };
 
 /// Adds the `render` subcommand with its options bound to `o`.

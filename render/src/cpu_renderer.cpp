@@ -31,7 +31,13 @@ Image renderReference(const OutputCamera& camera, const ExactView& view, const E
               continue;
             }
             const SourceSample s = view(to_world * *d);
-            sum += s.escaped() ? env(s.direction) : settings.no_source;
+            if (!s.escaped()) {
+              sum += settings.no_source;
+            } else if (settings.shift) {
+              sum += settings.shift(env(s.direction), s.freq_ratio);
+            } else {
+              sum += env(s.direction);
+            }
           }
         }
         sum /= float(n * n);

@@ -10,6 +10,8 @@
 
 #include "gl_loader.h"
 #include "relcam/render/gl_backend.h"
+#include "relcam/spectral/shift_glsl.h"
+#include "relcam/spectral/spectral.h"
 
 namespace relcam::render {
 
@@ -100,6 +102,8 @@ struct GlRenderer::Impl {
   GLuint cube = 0, samplers[3] = {0, 0, 0};  // nearest, linear, mipmapped
   GLuint table_buffer = 0, table_texture = 0;
   GLuint fbo = 0, colour = 0;
+  GLuint shift_texture = 0;
+  float ln_ratio_min = 0, ln_ratio_max = 0;
   int fbo_w = 0, fbo_h = 0;
   bool have_panorama = false, have_view = false;
 
@@ -112,6 +116,24 @@ struct GlRenderer::Impl {
     if (table_buffer) glDeleteBuffers(1, &table_buffer);
     if (colour) glDeleteTextures(1, &colour);
     if (fbo) glDeleteFramebuffers(1, &fbo);
+    if (shift_texture) glDeleteTextures(1, &shift_texture);
+  }
+
+  /// The spectral shift table (docs/colour.md), uploaded at first use.
+  Expected<void> ensureShiftTable() {
+    if (shift_texture) return {};
+    auto table = spectral::ShiftTable::build();
+    if (!table) return fail(ErrorCode::kNumerical, "colour shift table: " + table.error());
+    glGenTextures(1, &shift_texture);
+    glBindTexture(GL_TEXTURE_2D, shift_texture);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA32F, table->size(), 7, 0, GL_RGBA, GL_FLOAT,
+                 table->texels().data());
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAX_LEVEL, 0);
+    ln_ratio_min = table->lnRatioMin();
+    ln_ratio_max = table->lnRatioMax();
+    return {};
   }
 
   GLint loc(const char* name) const { return glGetUniformLocation(program, name); }
@@ -155,7 +177,10 @@ Expected<std::unique_ptr<GlRenderer>> GlRenderer::create() {
   auto impl = std::make_unique<Impl>();
   auto vs = compile(GL_VERTEX_SHADER, detail::kVertexShader);
   if (!vs) return std::unexpected(vs.error());
-  auto fs = compile(GL_FRAGMENT_SHADER, detail::kFragmentShader);
+  std::string fragment(detail::kFragmentShader);
+  const std::string_view marker = "//@SHIFT_GLSL@";
+  fragment.replace(fragment.find(marker), marker.size(), spectral::kShiftGlsl);
+  auto fs = compile(GL_FRAGMENT_SHADER, fragment);
   if (!fs) {
     glDeleteShader(*vs);
     return std::unexpected(fs.error());
@@ -304,6 +329,17 @@ Expected<void> GlRenderer::draw(const FrameSettings& s, int viewport_w, int view
   glUniform1f(m.loc("u_lod_scale"), float(std::exp2(s.lod_bias)));
   glUniform4f(m.loc("u_no_source"), s.no_source.x(), s.no_source.y(), s.no_source.z(),
               s.no_source.w());
+  // Every sampler keeps its own unit even when unused: two sampler types on one unit are an
+  // error at draw time.
+  glUniform1i(m.loc("u_shift"), 2);
+  glUniform1i(m.loc("u_doppler"), s.doppler ? 1 : 0);
+  glUniform1i(m.loc("u_searchlight"), s.searchlight ? 1 : 0);
+  if (s.doppler) {
+    if (auto ok = m.ensureShiftTable(); !ok) return ok;
+    glActiveTexture(GL_TEXTURE2);
+    glBindTexture(GL_TEXTURE_2D, m.shift_texture);
+    glUniform2f(m.loc("u_ln_ratio_range"), m.ln_ratio_min, m.ln_ratio_max);
+  }
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_CUBE_MAP, m.cube);
   const int sampler =

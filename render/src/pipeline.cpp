@@ -5,6 +5,8 @@
 #include <charconv>
 #include <chrono>
 
+#include "relcam/spectral/spectral.h"
+
 namespace relcam::render {
 
 using Clock = std::chrono::steady_clock;
@@ -164,6 +166,17 @@ Expected<Image> FrameRenderer::render(const Frame& f, FrameReport* report) {
     rs.samples_per_axis = options_.reference_samples;
     rs.no_source = f.settings.no_source;
     rs.threads = options_.cpu_threads;
+    if (f.settings.doppler) {
+      static const auto table = spectral::ShiftTable::build();
+      if (!table) return fail(ErrorCode::kNumerical, "colour shift table: " + table.error());
+      spectral::Options so;
+      so.searchlight = f.settings.searchlight;
+      const spectral::ShiftTable* t = &*table;
+      rs.shift = [t, so](const Rgba& c, double ratio) {
+        const Eigen::Vector3f rgb = t->evaluate(c.head<3>(), ratio, so);
+        return Rgba(rgb.x(), rgb.y(), rgb.z(), c.w());
+      };
+    }
     const PanoramaSource& p = panorama_;
     const auto t1 = Clock::now();
     out = renderReference(

@@ -40,6 +40,17 @@ uniform int u_ss;             // supersample: N x N
 uniform int u_max_taps;       // footprint: taps along the major axis
 uniform float u_lod_scale;    // 2^lod_bias
 uniform vec4 u_no_source;
+uniform int u_doppler, u_searchlight;  // colour shift from freq_ratio (docs/colour.md)
+uniform sampler2D u_shift;
+uniform vec2 u_ln_ratio_range;
+
+//@SHIFT_GLSL@
+
+vec4 shifted(vec4 c, float lnr) {
+  if (u_doppler == 0) return c;
+  return vec4(relcamShiftRgb(u_shift, u_ln_ratio_range, c.rgb, exp(lnr), u_searchlight != 0,
+                             true, true), c.a);
+}
 
 const float PI = 3.14159265358979;
 
@@ -187,11 +198,17 @@ vec4 footprint(vec3 s, vec3 gx, vec3 gy) {
   return sum / wsum;
 }
 
+vec4 sampleSource(vec2 p, Mapped m);
+
 vec4 shade(vec2 p) {
   vec3 v;
   if (!cameraDir(p, v)) return u_no_source;
   Mapped m = mapView(v);
   if (!m.ok) return u_no_source;
+  return shifted(sampleSource(p, m), m.lnr);
+}
+
+vec4 sampleSource(vec2 p, Mapped m) {
   vec3 s = normalize(m.S);
   if (u_filter <= 1) return textureLod(u_pano, s, 0.0);
   // Pixel derivatives of the reference-frame view direction: central differences through the
@@ -219,7 +236,7 @@ void main() {
         vec3 v;
         if (!cameraDir(q, v)) { sum += u_no_source; continue; }
         Mapped m = mapView(v);
-        sum += m.ok ? textureLod(u_pano, normalize(m.S), 0.0) : u_no_source;
+        sum += m.ok ? shifted(textureLod(u_pano, normalize(m.S), 0.0), m.lnr) : u_no_source;
       }
     }
     o_color = sum / float(u_ss * u_ss);

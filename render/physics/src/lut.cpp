@@ -341,7 +341,10 @@ Expected<AberrationTable> AberrationTable::build(const AberrationMap& map,
   for (std::size_t k = 0; k < segs.size(); ++k) {
     LutSegment& seg = segs[k];
     if (seg.status != RayStatus::kEscaped) continue;
-    seg.log_coord = (seg.end < kPi && k + 1 < segs.size()) ? 1 : 0;
+    // Every segment that ends at an edge is sampled in the log coordinate, which stops
+    // kEdgeGuard short of it; this includes an edge at pi itself (the warp just above v = 1 is
+    // trapped at theta_obs = pi only).
+    seg.log_coord = (k + 1 < segs.size()) ? 1 : 0;
     double x0, x1;
     coordRange(seg, x0, x1);
     if (!(x1 > x0)) continue;

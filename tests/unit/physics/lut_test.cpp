@@ -108,6 +108,23 @@ TEST(Lut, ShadowEdgeIsTheCriticalAngleAndNeverInterpolated) {
   }
 }
 
+TEST(Lut, WarpJustAboveLightSpeedIsTrappedOnlyAtPi) {
+  // At v slightly above 1 only theta_obs = pi itself is trapped: the escaped segment ends at pi
+  // and must be sampled short of it (this failed to build before the log coordinate covered it).
+  for (double v : {1.0136, 1.05}) {
+    auto m = mapOf(MetricKind::kAlcubierre, v);
+    LutBuildOptions o;
+    o.budget_rad = 1e-5;
+    auto t = AberrationTable::build(*m, o);
+    ASSERT_TRUE(t) << v << ": " << t.error().describe();
+    ASSERT_GE(t->segments().size(), 2u);
+    EXPECT_EQ(t->segments().back().status, RayStatus::kTrapped);
+    EXPECT_EQ(t->eval(M_PI).status, RayStatus::kTrapped);
+    const double th = t->segments()[0].end - 1e-6;
+    EXPECT_NEAR(t->eval(th).theta_src, m->eval(th).theta_src, 1e-5) << v;
+  }
+}
+
 TEST(Lut, AdaptiveNeedsFewerSamplesThanUniform) {
   auto m = mapOf(MetricKind::kSchwarzschild, 10);
   LutBuildOptions o;

@@ -23,6 +23,8 @@ struct ReferenceSettings {
   int threads = 0;  ///< 0: hardware concurrency
   bool jitter = true;
   std::uint64_t seed = 1;
+  /// Colour shift per sample from its freq_ratio (the GL backend's table, on the CPU).
+  std::function<Rgba(const Rgba& colour, double freq_ratio)> shift;
 };
 
 using Progress = std::function<void(double fraction)>;

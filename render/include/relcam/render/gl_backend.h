@@ -52,6 +52,9 @@ struct FrameSettings {
   FilterSpec filter;
   Rgba no_source = Rgba(0, 0, 0, 1);
   double lod_bias = 0.0;
+  /// Doppler and gravitational colour shift from freq_ratio (docs/colour.md), off by default;
+  /// `searchlight` also scales radiance by ratio^4.
+  bool doppler = false, searchlight = true;
 };
 
 struct FrameTiming {
