@@ -22,6 +22,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench_util.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/plot.h"
 #include "relcam/physics/aberration.h"
@@ -30,6 +31,9 @@
 #include "relcam/physics/schwarzschild.h"
 
 using namespace relcam;
+using relcam::bench::csvToMarkdownRows;
+using relcam::bench::machine;
+using relcam::bench::median;
 using namespace relcam::physics;
 using Clock = std::chrono::steady_clock;
 
@@ -68,36 +72,6 @@ std::vector<double> rays(const MetricParams& p, int n) {
   std::vector<double> v;
   for (int i = 0; i < n; ++i) v.push_back(hi * i / (n - 1));
   return v;
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
-/// Markdown table rows from CSV text: the header line is skipped, at most `columns` fields kept.
-std::string csvToMarkdownRows(const std::string& csv, std::size_t columns) {
-  std::istringstream in(csv);
-  std::string line, out;
-  std::getline(in, line);
-  while (std::getline(in, line)) {
-    std::stringstream fields(line);
-    std::string field, row = "|";
-    for (std::size_t k = 0; k < columns && std::getline(fields, field, ','); ++k) {
-      row += " " + field + " |";
-    }
-    out += row + "\n";
-  }
-  return out;
-}
-
-std::string machine() {
-  std::ifstream in("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  }
-  return "unknown CPU";
 }
 
 }  // namespace

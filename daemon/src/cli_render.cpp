@@ -299,8 +299,10 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
       return 1;
     }
     if (!o.quiet) {
-      fmt::print(err, "relcam render: frame {}/{} t={:.3f} {} {:.1f} ms\n", k + 1, o.frames, t,
-                 f.view.metric.describe(), rep.total_ms);
+      fmt::print(
+          err, "relcam render: frame {}/{} t={:.3f} {} {:.1f} ms (draw {:.1f}, readback {:.1f})\n",
+          k + 1, o.frames, t, f.view.metric.describe(), rep.total_ms, rep.timing.draw_ms,
+          rep.timing.readback_ms);
     }
   }
   if (!o.movie.empty()) {

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <map>
 
 #include "gl_loader.h"
 #include "relcam/render/gl_backend.h"
@@ -98,8 +99,9 @@ std::string filterName(const FilterSpec& f) {
 }
 
 struct GlRenderer::Impl {
-  GLuint program = 0, vao = 0;
-  GLuint cube = 0, samplers[3] = {0, 0, 0};  // nearest, linear, mipmapped
+  GLuint program = 0, vao = 0, vertex_shader = 0;  ///< program: the variant in use
+  std::map<std::string, GLuint> programs;          ///< variant key -> linked program
+  GLuint cube = 0, samplers[3] = {0, 0, 0};        // nearest, linear, mipmapped
   GLuint table_buffer = 0, table_texture = 0;
   GLuint fbo = 0, colour = 0;
   GLuint shift_texture = 0;
@@ -107,8 +109,17 @@ struct GlRenderer::Impl {
   int fbo_w = 0, fbo_h = 0;
   bool have_panorama = false, have_view = false;
 
+  // The view (setView), applied to whichever variant draws.
+  Vec3 axis = Vec3::UnitX(), boost_dir = Vec3::UnitX();
+  double beta = 0.0, sr_beta = 0.0;
+  bool boosted = false, closed_form = false;
+  float seg0[4 * kMaxGpuSegments] = {}, seg1[4 * kMaxGpuSegments] = {};
+  int escaped[kMaxGpuSegments] = {};
+  int nseg = 0;
+
   ~Impl() {
-    if (program) glDeleteProgram(program);
+    for (auto& [key, p] : programs) glDeleteProgram(p);
+    if (vertex_shader) glDeleteShader(vertex_shader);
     if (vao) glDeleteVertexArrays(1, &vao);
     if (cube) glDeleteTextures(1, &cube);
     glDeleteSamplers(3, samplers);
@@ -137,6 +148,9 @@ struct GlRenderer::Impl {
   }
 
   GLint loc(const char* name) const { return glGetUniformLocation(program, name); }
+
+  /// The program specialised for one combination of the compile-time switches.
+  Expected<GLuint> variant(int projection, bool boost, bool closed, int filter, bool doppler);
 };
 
 namespace {
@@ -173,32 +187,45 @@ std::string glErrors() {
 GlRenderer::GlRenderer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 GlRenderer::~GlRenderer() = default;
 
+Expected<GLuint> GlRenderer::Impl::variant(int projection, bool boost, bool closed, int filter,
+                                           bool doppler) {
+  const std::string defines = fmt::format(
+      "#define RELCAM_PROJECTION {}\n#define RELCAM_BOOST {}\n#define RELCAM_MAP {}\n"
+      "#define RELCAM_FILTER {}\n#define RELCAM_DOPPLER {}\n",
+      projection, boost ? 1 : 0, closed ? 1 : 0, filter, doppler ? 1 : 0);
+  if (auto it = programs.find(defines); it != programs.end()) return it->second;
+  std::string fragment = "#version 450 core\n" + defines + std::string(detail::kFragmentShader);
+  const std::string_view marker = "//@SHIFT_GLSL@";
+  fragment.replace(fragment.find(marker), marker.size(), spectral::kShiftGlsl);
+  auto fs = compile(GL_FRAGMENT_SHADER, fragment);
+  if (!fs) return std::unexpected(fs.error());
+  const GLuint prog = glCreateProgram();
+  glAttachShader(prog, vertex_shader);
+  glAttachShader(prog, *fs);
+  glLinkProgram(prog);
+  glDeleteShader(*fs);
+  GLint ok = 0;
+  glGetProgramiv(prog, GL_LINK_STATUS, &ok);
+  if (!ok) {
+    char log[4096];
+    GLsizei n = 0;
+    glGetProgramInfoLog(prog, sizeof log, &n, log);
+    glDeleteProgram(prog);
+    return fail(ErrorCode::kUnsupported,
+                fmt::format("shader link failed: {}", std::string_view(log, std::size_t(n))));
+  }
+  programs.emplace(defines, prog);
+  return prog;
+}
+
 Expected<std::unique_ptr<GlRenderer>> GlRenderer::create() {
   auto impl = std::make_unique<Impl>();
   auto vs = compile(GL_VERTEX_SHADER, detail::kVertexShader);
   if (!vs) return std::unexpected(vs.error());
-  std::string fragment(detail::kFragmentShader);
-  const std::string_view marker = "//@SHIFT_GLSL@";
-  fragment.replace(fragment.find(marker), marker.size(), spectral::kShiftGlsl);
-  auto fs = compile(GL_FRAGMENT_SHADER, fragment);
-  if (!fs) {
-    glDeleteShader(*vs);
-    return std::unexpected(fs.error());
-  }
-  impl->program = glCreateProgram();
-  glAttachShader(impl->program, *vs);
-  glAttachShader(impl->program, *fs);
-  glLinkProgram(impl->program);
-  glDeleteShader(*vs);
-  glDeleteShader(*fs);
-  GLint ok = 0;
-  glGetProgramiv(impl->program, GL_LINK_STATUS, &ok);
-  if (!ok) {
-    char log[4096];
-    GLsizei n = 0;
-    glGetProgramInfoLog(impl->program, sizeof log, &n, log);
-    return fail(ErrorCode::kUnsupported,
-                fmt::format("shader link failed: {}", std::string_view(log, std::size_t(n))));
+  impl->vertex_shader = *vs;
+  // The common variant now, so that a broken shader fails here rather than at the first frame.
+  if (auto p = impl->variant(0, false, false, int(Filter::kBilinear), false); !p) {
+    return std::unexpected(p.error());
   }
   glGenVertexArrays(1, &impl->vao);
   glGenSamplers(3, impl->samplers);
@@ -248,60 +275,46 @@ Expected<void> GlRenderer::setPanorama(const CubeFaces& faces, bool full_float) 
 
 Expected<void> GlRenderer::setView(const GpuTable& table, const ViewSpec& spec) {
   Impl& m = *impl_;
-  glUseProgram(m.program);
-  const MetricFrame frame = MetricFrame::fromAxis(spec.axis_yaw, spec.axis_pitch);
-  glUniform3f(m.loc("u_axis"), float(frame.a.x()), float(frame.a.y()), float(frame.a.z()));
-  if (spec.boost && spec.boost->beta != 0.0) {
-    const double beta = spec.boost->beta, omb = 1.0 - beta;
-    const Vec3 b = spec.boost->direction.normalized();
-    glUniform1i(m.loc("u_boost"), 1);
-    glUniform3f(m.loc("u_boost_dir"), float(b.x()), float(b.y()), float(b.z()));
-    glUniform1f(m.loc("u_beta"), float(beta));
-    glUniform1f(m.loc("u_one_minus_beta"), float(omb));
-    glUniform1f(m.loc("u_gamma"), float(1.0 / std::sqrt(omb * (1.0 + beta))));
-  } else {
-    glUniform1i(m.loc("u_boost"), 0);
+  m.axis = MetricFrame::fromAxis(spec.axis_yaw, spec.axis_pitch).a;
+  m.boosted = spec.boost && spec.boost->beta != 0.0;
+  if (m.boosted) {
+    m.beta = spec.boost->beta;
+    m.boost_dir = spec.boost->direction.normalized();
   }
-  if (table.sr_beta) {
-    const double beta = *table.sr_beta;
-    glUniform1i(m.loc("u_map"), 1);
-    glUniform1f(m.loc("u_sr_beta"), float(beta));
-    glUniform1f(m.loc("u_sr_one_minus_beta"), float(1.0 - beta));
-    glUniform1f(m.loc("u_sr_gamma"), float(1.0 / std::sqrt((1.0 - beta) * (1.0 + beta))));
-    glUniform1i(m.loc("u_nseg"), 0);
-  } else {
-    if (table.segments.size() > std::size_t(kMaxGpuSegments) || table.texels.empty()) {
-      return fail(ErrorCode::kInvalidArgument, "GPU table: no texels or too many segments");
-    }
-    glUniform1i(m.loc("u_map"), 0);
-    float seg0[4 * kMaxGpuSegments] = {}, seg1[4 * kMaxGpuSegments] = {};
-    int escaped[kMaxGpuSegments] = {};
-    for (std::size_t k = 0; k < table.segments.size(); ++k) {
-      const GpuSegment& s = table.segments[k];
-      seg0[4 * k + 0] = float(s.c_lo);
-      seg0[4 * k + 1] = float(s.c_hi);
-      seg0[4 * k + 2] = float(s.edge_pole_distance);
-      seg0[4 * k + 3] =
-          float(s.coord == GpuCoord::kLogEdge ? (s.c_edge < 0.0 ? 2 : 3) : int(s.coord));
-      seg1[4 * k + 0] = float(s.coord0);
-      seg1[4 * k + 1] = float(s.inv_step);
-      seg1[4 * k + 2] = float(s.first);
-      seg1[4 * k + 3] = float(s.count);
-      escaped[k] = s.status == physics::RayStatus::kEscaped ? 1 : 0;
-    }
-    const auto nseg = GLsizei(table.segments.size());
-    glUniform1i(m.loc("u_nseg"), nseg);
-    glUniform4fv(m.loc("u_seg0"), kMaxGpuSegments, seg0);
-    glUniform4fv(m.loc("u_seg1"), kMaxGpuSegments, seg1);
-    glUniform1iv(m.loc("u_seg_escaped"), kMaxGpuSegments, escaped);
-    if (!m.table_buffer) glGenBuffers(1, &m.table_buffer);
-    glBindBuffer(GL_TEXTURE_BUFFER, m.table_buffer);
-    glBufferData(GL_TEXTURE_BUFFER, GLsizeiptr(table.texels.size() * sizeof(float)),
-                 table.texels.data(), GL_STATIC_DRAW);
-    if (!m.table_texture) glGenTextures(1, &m.table_texture);
-    glBindTexture(GL_TEXTURE_BUFFER, m.table_texture);
-    glTexBuffer(GL_TEXTURE_BUFFER, GL_RGBA32F, m.table_buffer);
+  m.closed_form = table.sr_beta.has_value();
+  if (m.closed_form) {
+    m.sr_beta = *table.sr_beta;
+    m.nseg = 0;
+    m.have_view = true;
+    return {};
   }
+  if (table.segments.size() > std::size_t(kMaxGpuSegments) || table.texels.empty()) {
+    return fail(ErrorCode::kInvalidArgument, "GPU table: no texels or too many segments");
+  }
+  std::fill(std::begin(m.seg0), std::end(m.seg0), 0.0f);
+  std::fill(std::begin(m.seg1), std::end(m.seg1), 0.0f);
+  std::fill(std::begin(m.escaped), std::end(m.escaped), 0);
+  for (std::size_t k = 0; k < table.segments.size(); ++k) {
+    const GpuSegment& s = table.segments[k];
+    m.seg0[4 * k + 0] = float(s.c_lo);
+    m.seg0[4 * k + 1] = float(s.c_hi);
+    m.seg0[4 * k + 2] = float(s.edge_pole_distance);
+    m.seg0[4 * k + 3] =
+        float(s.coord == GpuCoord::kLogEdge ? (s.c_edge < 0.0 ? 2 : 3) : int(s.coord));
+    m.seg1[4 * k + 0] = float(s.coord0);
+    m.seg1[4 * k + 1] = float(s.inv_step);
+    m.seg1[4 * k + 2] = float(s.first);
+    m.seg1[4 * k + 3] = float(s.count);
+    m.escaped[k] = s.status == physics::RayStatus::kEscaped ? 1 : 0;
+  }
+  m.nseg = int(table.segments.size());
+  if (!m.table_buffer) glGenBuffers(1, &m.table_buffer);
+  glBindBuffer(GL_TEXTURE_BUFFER, m.table_buffer);
+  glBufferData(GL_TEXTURE_BUFFER, GLsizeiptr(table.texels.size() * sizeof(float)),
+               table.texels.data(), GL_STATIC_DRAW);
+  if (!m.table_texture) glGenTextures(1, &m.table_texture);
+  glBindTexture(GL_TEXTURE_BUFFER, m.table_texture);
+  glTexBuffer(GL_TEXTURE_BUFFER, GL_RGBA32F, m.table_buffer);
   if (auto e = glErrors(); !e.empty()) {
     return fail(ErrorCode::kUnsupported, fmt::format("table upload failed: {}", e));
   }
@@ -309,21 +322,43 @@ Expected<void> GlRenderer::setView(const GpuTable& table, const ViewSpec& spec) 
   return {};
 }
 
-Expected<void> GlRenderer::draw(const FrameSettings& s, int viewport_w, int viewport_h) {
+Expected<void> GlRenderer::draw(const FrameSettings& s, int viewport_w, int viewport_h,
+                                bool flip_rows) {
   Impl& m = *impl_;
   if (!m.have_panorama || !m.have_view) {
     return fail(ErrorCode::kInvalidArgument, "draw: panorama and view must be set first");
   }
   if (auto ok = s.camera.validate(); !ok) return ok;
+  auto prog = m.variant(int(s.camera.projection), m.boosted, m.closed_form, int(s.filter.filter),
+                        s.doppler);
+  if (!prog) return std::unexpected(prog.error());
+  m.program = *prog;
   glUseProgram(m.program);
   glViewport(0, 0, viewport_w, viewport_h);
+  glUniform1f(m.loc("u_flip"), flip_rows ? 1.0f : 0.0f);
+  glUniform3f(m.loc("u_axis"), float(m.axis.x()), float(m.axis.y()), float(m.axis.z()));
+  if (m.boosted) {
+    const double omb = 1.0 - m.beta;
+    glUniform3f(m.loc("u_boost_dir"), float(m.boost_dir.x()), float(m.boost_dir.y()),
+                float(m.boost_dir.z()));
+    glUniform1f(m.loc("u_beta"), float(m.beta));
+    glUniform1f(m.loc("u_one_minus_beta"), float(omb));
+    glUniform1f(m.loc("u_gamma"), float(1.0 / std::sqrt(omb * (1.0 + m.beta))));
+  }
+  if (m.closed_form) {
+    glUniform1f(m.loc("u_sr_beta"), float(m.sr_beta));
+    glUniform1f(m.loc("u_sr_one_minus_beta"), float(1.0 - m.sr_beta));
+    glUniform1f(m.loc("u_sr_gamma"), float(1.0 / std::sqrt((1.0 - m.sr_beta) * (1.0 + m.sr_beta))));
+  } else {
+    glUniform1i(m.loc("u_nseg"), m.nseg);
+    glUniform4fv(m.loc("u_seg0"), kMaxGpuSegments, m.seg0);
+    glUniform4fv(m.loc("u_seg1"), kMaxGpuSegments, m.seg1);
+    glUniform1iv(m.loc("u_seg_escaped"), kMaxGpuSegments, m.escaped);
+  }
   glUniform2f(m.loc("u_size"), float(s.camera.width), float(s.camera.height));
-  glUniform2f(m.loc("u_origin"), 0.0f, 0.0f);
-  glUniform1i(m.loc("u_projection"), int(s.camera.projection));
   glUniform1f(m.loc("u_focal"), float(s.camera.focalPx()));
   const Eigen::Matrix3f r = s.camera.toWorld().cast<float>();
   glUniformMatrix3fv(m.loc("u_cam_to_world"), 1, GL_FALSE, r.data());  // column-major
-  glUniform1i(m.loc("u_filter"), int(s.filter.filter));
   glUniform1i(m.loc("u_ss"), std::max(1, s.filter.supersample));
   glUniform1i(m.loc("u_max_taps"), std::max(2, s.filter.max_taps));
   glUniform1f(m.loc("u_lod_scale"), float(std::exp2(s.lod_bias)));
@@ -332,7 +367,6 @@ Expected<void> GlRenderer::draw(const FrameSettings& s, int viewport_w, int view
   // Every sampler keeps its own unit even when unused: two sampler types on one unit are an
   // error at draw time.
   glUniform1i(m.loc("u_shift"), 2);
-  glUniform1i(m.loc("u_doppler"), s.doppler ? 1 : 0);
   glUniform1i(m.loc("u_searchlight"), s.searchlight ? 1 : 0);
   if (s.doppler) {
     if (auto ok = m.ensureShiftTable(); !ok) return ok;
@@ -380,16 +414,13 @@ Expected<Image> GlRenderer::render(const FrameSettings& s, FrameTiming* timing) 
   glBindFramebuffer(GL_FRAMEBUFFER, m.fbo);
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
-  if (auto ok = draw(s, w, h); !ok) return std::unexpected(ok.error());
+  if (auto ok = draw(s, w, h, true); !ok) return std::unexpected(ok.error());
   glFinish();
   const auto t1 = Clock::now();
+  // The image was drawn upside down (u_flip), so GL's bottom-first rows come out top-first.
   Image out(w, h);
-  std::vector<float> rows(std::size_t(w) * h * 4);
   glPixelStorei(GL_PACK_ALIGNMENT, 4);
-  glReadPixels(0, 0, w, h, GL_RGBA, GL_FLOAT, rows.data());
-  for (int y = 0; y < h; ++y) {  // GL's row 0 is the bottom
-    std::memcpy(out.px(0, y), &rows[std::size_t(h - 1 - y) * w * 4], std::size_t(w) * 16);
-  }
+  glReadPixels(0, 0, w, h, GL_RGBA, GL_FLOAT, out.rgba.data());
   const auto t2 = Clock::now();
   glBindFramebuffer(GL_FRAMEBUFFER, 0);
   if (auto e = glErrors(); !e.empty()) {

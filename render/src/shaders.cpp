@@ -15,19 +15,23 @@ void main() {
 }
 )glsl";
 
-const std::string_view kFragmentShader = R"glsl(#version 450 core
+// The fragment shader is compiled once per variant: GlRenderer prepends #version and
+//   RELCAM_PROJECTION (0 pinhole, 1 equirect, 2 fisheye), RELCAM_BOOST (0/1),
+//   RELCAM_MAP (0 texel table, 1 special relativity in closed form),
+//   RELCAM_FILTER (0 nearest, 1 bilinear, 2 trilinear, 3 footprint, 4 supersample),
+//   RELCAM_DOPPLER (0/1)
+// so that every branch on them folds away: llvmpipe executes masked-off code, and one shader
+// with all paths costs about 25x a specialised one per 1080p frame.
+const std::string_view kFragmentShader = R"glsl(
 layout(location = 0) out vec4 o_color;
+uniform float u_flip;         // 1: image row 0 at the framebuffer's bottom (readback order)
 
 uniform vec2 u_size;          // output width, height (pixels)
-uniform vec2 u_origin;        // pixel offset of this viewport in the full image
-uniform int u_projection;     // 0 pinhole, 1 equirect, 2 fisheye
 uniform float u_focal;        // pixels
 uniform mat3 u_cam_to_world;
-uniform int u_boost;          // 1: the observer is boosted
 uniform vec3 u_boost_dir;
 uniform float u_beta, u_gamma, u_one_minus_beta;
 uniform vec3 u_axis;          // the metric's axis a (world)
-uniform int u_map;            // 0: texel table, 1: special relativity in closed form
 uniform float u_sr_beta, u_sr_gamma, u_sr_one_minus_beta;
 uniform int u_nseg;
 uniform vec4 u_seg0[16];      // c_lo, c_hi, edge distance from its pole, coordinate kind
@@ -35,19 +39,18 @@ uniform vec4 u_seg1[16];       // coord0, inv_step, first texel, texel count
 uniform int u_seg_escaped[16];
 uniform samplerBuffer u_table;  // RGBA32F: cos theta_src, B cos dphi, B sin dphi, ln ratio
 uniform samplerCube u_pano;
-uniform int u_filter;         // 0 nearest, 1 bilinear, 2 trilinear, 3 footprint, 4 supersample
 uniform int u_ss;             // supersample: N x N
 uniform int u_max_taps;       // footprint: taps along the major axis
 uniform float u_lod_scale;    // 2^lod_bias
 uniform vec4 u_no_source;
-uniform int u_doppler, u_searchlight;  // colour shift from freq_ratio (docs/colour.md)
+uniform int u_searchlight;    // colour shift from freq_ratio (docs/colour.md)
 uniform sampler2D u_shift;
 uniform vec2 u_ln_ratio_range;
 
 //@SHIFT_GLSL@
 
 vec4 shifted(vec4 c, float lnr) {
-  if (u_doppler == 0) return c;
+  if (RELCAM_DOPPLER == 0) return c;
   return vec4(relcamShiftRgb(u_shift, u_ln_ratio_range, c.rgb, exp(lnr), u_searchlight != 0,
                              true, true), c.a);
 }
@@ -58,9 +61,9 @@ const float PI = 3.14159265358979;
 bool cameraDir(vec2 p, out vec3 d) {
   vec2 q = p - 0.5 * u_size;
   d = vec3(1.0, 0.0, 0.0);
-  if (u_projection == 0) {
+  if (RELCAM_PROJECTION == 0) {
     d = normalize(vec3(u_focal, -q.x, -q.y));
-  } else if (u_projection == 1) {
+  } else if (RELCAM_PROJECTION == 1) {
     float yaw = (p.x / u_size.x - 0.5) * 2.0 * PI;
     float pitch = (0.5 - p.y / u_size.y) * PI;
     d = vec3(cos(pitch) * cos(yaw), -cos(pitch) * sin(yaw), sin(pitch));
@@ -78,7 +81,7 @@ bool cameraDir(vec2 p, out vec3 d) {
 // physics.md section 5: the reference-frame direction of a boosted observer's view n'.
 vec3 boostDir(vec3 np, out float doppler) {
   doppler = 1.0;
-  if (u_boost == 0) return np;
+  if (RELCAM_BOOST == 0) return np;
   float mu = dot(u_boost_dir, np);
   vec3 dv = u_boost_dir - np;
   float one_minus_mu = 0.5 * dot(dv, dv);
@@ -97,7 +100,7 @@ struct Lookup {
 // poles float32 c itself has too few digits for the coordinates below.
 Lookup lookupTable(float c, float omc, float opc) {
   Lookup L = Lookup(false, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-  if (u_map == 1) {
+  if (RELCAM_MAP == 1) {
     // 1 - beta c and c - beta from 1 - beta and 1 - c: no cancellation in the forward cone.
     float den = u_sr_one_minus_beta + u_sr_beta * omc;
     L.ok = true;
@@ -210,7 +213,7 @@ vec4 shade(vec2 p) {
 
 vec4 sampleSource(vec2 p, Mapped m) {
   vec3 s = normalize(m.S);
-  if (u_filter <= 1) return textureLod(u_pano, s, 0.0);
+  if (RELCAM_FILTER <= 1) return textureLod(u_pano, s, 0.0);
   // Pixel derivatives of the reference-frame view direction: central differences through the
   // camera and the boost (smooth, analytic); the map's part is the analytic Jacobian.
   vec3 a0, a1, b0, b1;
@@ -221,13 +224,13 @@ vec4 sampleSource(vec2 p, Mapped m) {
   vec3 nx = boostDir(a1, d) - boostDir(a0, d);
   vec3 ny = boostDir(b1, d) - boostDir(b0, d);
   vec3 gx = sourceDerivative(m, nx), gy = sourceDerivative(m, ny);
-  if (u_filter == 2) return textureGrad(u_pano, s, gx * u_lod_scale, gy * u_lod_scale);
+  if (RELCAM_FILTER == 2) return textureGrad(u_pano, s, gx * u_lod_scale, gy * u_lod_scale);
   return footprint(s, gx, gy);
 }
 
 void main() {
-  vec2 p = vec2(gl_FragCoord.x, u_size.y - gl_FragCoord.y) + u_origin;
-  if (u_filter == 4) {
+  vec2 p = vec2(gl_FragCoord.x, u_flip > 0.5 ? gl_FragCoord.y : u_size.y - gl_FragCoord.y);
+  if (RELCAM_FILTER == 4) {
     vec4 sum = vec4(0.0);
     vec2 corner = floor(p);
     for (int j = 0; j < u_ss; ++j) {

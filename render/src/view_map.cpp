@@ -192,7 +192,7 @@ Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table, double b
         return std::clamp(std::acos(c), ls.begin + inset, ls.end - inset);
       };
       std::vector<float> tex;
-      double err = 0, lerr = 0;
+      double err = 0, lerr = 0, prev_err = HUGE_VAL;
       for (int n = 33;; n = 2 * n - 1) {
         const double step = (hi - lo) / (n - 1);
         tex.assign(std::size_t(n) * 4, 0.0f);
@@ -223,7 +223,12 @@ Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table, double b
           }
         }
         const bool ok = err <= budget_rad && lerr <= physics::kRatioBudget;
-        if (ok || 2 * n - 1 > kMaxGpuTexels / 4 ||
+        // Linear interpolation converges as h^2: an error that no longer falls (by 1.5x per
+        // doubling) marks a jump the table cannot resolve (the warp at v = 1 near pi); stop and
+        // report it rather than grow without end.
+        const bool stalled = n > 1025 && err > budget_rad && err > prev_err / 1.5;
+        prev_err = err;
+        if (ok || stalled || 2 * n - 1 > kMaxGpuTexels / 4 ||
             out.texels.size() / 4 + std::size_t(2 * n) > std::size_t(kMaxGpuTexels)) {
           run.coord0 = lo;
           run.inv_step = 1.0 / step;

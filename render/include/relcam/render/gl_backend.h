@@ -77,8 +77,10 @@ class GlRenderer {
   /// Draws into an offscreen float framebuffer and reads it back (row 0 at the top).
   [[nodiscard]] Expected<Image> render(const FrameSettings& settings,
                                        FrameTiming* timing = nullptr);
-  /// Draws into the currently bound framebuffer (a window), without readback.
-  [[nodiscard]] Expected<void> draw(const FrameSettings& settings, int viewport_w, int viewport_h);
+  /// Draws into the currently bound framebuffer (a window), without readback. `flip_rows`:
+  /// image row 0 at the framebuffer's bottom (what glReadPixels returns first).
+  [[nodiscard]] Expected<void> draw(const FrameSettings& settings, int viewport_w, int viewport_h,
+                                    bool flip_rows = false);
 
   struct Impl;
 

@@ -1,0 +1,382 @@
+// Renderer speed against error: ms per frame and PSNR/SSIM against the CPU reference, per filter,
+// for the OpenGL backend on OSMesa with 1 and 2 llvmpipe rasterizer threads (each in its own
+// process: llvmpipe reads LP_NUM_THREADS once), beside the CPU baseline a user could pick
+// instead (a per-pixel map build plus OpenCV cv::remap, bilinear), all in one run.
+//
+//   relcam_render_bench [--fast] [--out DIR]
+//
+// Writes DIR/render.csv, DIR/render_speed_vs_psnr.png and DIR/RENDER.md.
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "bench_util.h"
+#include "relcam/common/atomic_file.h"
+#include "relcam/common/plot.h"
+#include "relcam/common/process.h"
+#include "relcam/render/pipeline.h"
+
+using namespace relcam;
+using namespace relcam::render;
+using relcam::bench::csvToMarkdownRows;
+using relcam::bench::machine;
+using relcam::bench::median;
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double msSince(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+struct Config {
+  bool fast = false;
+  std::string out = "bench";
+  int width = 1920, height = 1080, pano_width = 4096, frames = 9, ref_samples = 4;
+};
+
+struct Scene {
+  std::string name, title;
+  physics::MetricParams metric;
+  double yaw0, yaw1, fov;
+};
+
+std::vector<Scene> scenes() {
+  physics::MetricParams warp;
+  warp.kind = physics::MetricKind::kAlcubierre;
+  warp.v = 5.0;
+  physics::MetricParams schw;
+  schw.kind = physics::MetricKind::kSchwarzschild;
+  schw.r_obs = 3.0;
+  return {{"warp5", "warp v = 5, front view, camera turning", warp, -15.0, 15.0, 90.0},
+          {"schw3", "Schwarzschild r_obs = 3 across the photon ring (lensed)", schw, 80.0, 100.0,
+           90.0}};
+}
+
+const char* kFilters[] = {"nearest", "bilinear", "trilinear", "footprint", "ss2", "ss4"};
+
+FrameSettings settingsFor(const Config& c, const Scene& s, int k) {
+  FrameSettings f;
+  f.camera.width = c.width;
+  f.camera.height = c.height;
+  f.camera.fov_deg = s.fov;
+  const double t = c.frames > 1 ? double(k) / (c.frames - 1) : 0.0;
+  f.camera.yaw = degToRad(s.yaw0 + t * (s.yaw1 - s.yaw0));
+  return f;
+}
+
+fs::path refPath(const Config& c, const Scene& s) {
+  return fs::path(c.out) / fmt::format("ref_{}.exr", s.name);
+}
+
+/// One process, one LP_NUM_THREADS: every scene and filter; CSV rows on stdout-file.
+int worker(const Config& c, int threads, const fs::path& csv_out) {
+  auto t0 = Clock::now();
+  auto ctx = createOsMesaContext(threads);
+  if (!ctx) return std::fprintf(stderr, "%s\n", ctx.error().describe().c_str()), 1;
+  const double context_ms = msSince(t0);
+  t0 = Clock::now();
+  auto gl = GlRenderer::create();
+  if (!gl) return std::fprintf(stderr, "%s\n", gl.error().describe().c_str()), 1;
+  const double compile_ms = msSince(t0);
+  auto pano = loadPanoramaSource(fmt::format("grid:{}", c.pano_width));
+  t0 = Clock::now();
+  const CubeFaces faces = pano->cube(pano->faceSize());
+  const double cube_ms = msSince(t0);
+  t0 = Clock::now();
+  if (auto ok = (*gl)->setPanorama(faces); !ok) return 1;
+  const double upload_ms = msSince(t0);
+  std::string csv;
+  bool first = true;
+  for (const Scene& s : scenes()) {
+    auto ref = loadImage(refPath(c, s));
+    if (!ref) return std::fprintf(stderr, "%s\n", ref.error().describe().c_str()), 1;
+    TableReport tr;
+    const double budget = cameraBudgetRad(settingsFor(c, s, 0).camera, 0.05);
+    auto table = makeGpuTable(s.metric, physics::MapMethod::kAuto, budget, &tr);
+    if (!table) return std::fprintf(stderr, "%s\n", table.error().describe().c_str()), 1;
+    ViewSpec view;
+    view.metric = s.metric;
+    if (auto ok = (*gl)->setView(*table, view); !ok) return 1;
+    for (const char* name : kFilters) {
+      FrameSettings f = settingsFor(c, s, 0);
+      f.filter = *parseFilter(name);
+      std::vector<double> ms, rb;
+      Quality q;
+      double first_draw_ms = 0;
+      for (int k = 0; k < c.frames; ++k) {
+        FrameSettings fk = settingsFor(c, s, k);
+        fk.filter = f.filter;
+        FrameTiming timing;
+        auto img = (*gl)->render(fk, &timing);
+        if (!img) return std::fprintf(stderr, "%s\n", img.error().describe().c_str()), 1;
+        if (first) {
+          first_draw_ms = timing.draw_ms + timing.readback_ms;
+          first = false;
+        }
+        ms.push_back(timing.draw_ms + timing.readback_ms);
+        rb.push_back(timing.readback_ms);
+        if (k == 0) q = compareImages(*img, *ref, 1.0);
+      }
+      csv += fmt::format(
+          "{},{},{},{:.2f},{:.2f},{:.2f},{:.2f},{:.2f},{:.4f},{:.1f},{:.1f},{:.1f},{:.1f}\n",
+          s.name, name, threads, median(ms), *std::min_element(ms.begin(), ms.end()),
+          *std::max_element(ms.begin(), ms.end()), median(rb), q.psnr_db, q.ssim, context_ms,
+          compile_ms, cube_ms + upload_ms, first_draw_ms > 0 ? first_draw_ms : 0.0);
+    }
+  }
+  if (auto ok = writeFileAtomic(csv_out, csv); !ok) return 1;
+  return 0;
+}
+
+/// The CPU baseline: source (u, v) of every pixel from the same GPU table, in float over rows on
+/// all cores (the compiler vectorises the arithmetic; atan2/asin are libm calls), then
+/// cv::remap (bilinear, horizontal wrap) of the equirectangular panorama.
+struct Baseline {
+  double map_ms = 0, remap_ms = 0, psnr = 0, ssim = 0;
+};
+
+Baseline cpuBaseline(const Config& c, const Scene& s, const cv::Mat& pano) {
+  TableReport tr;
+  FrameSettings f0 = settingsFor(c, s, 0);
+  auto table =
+      makeGpuTable(s.metric, physics::MapMethod::kAuto, cameraBudgetRad(f0.camera, 0.05), &tr);
+  ViewSpec view;
+  view.metric = s.metric;
+  const MetricFrame frame = MetricFrame::fromAxis(0, 0);
+  cv::Mat mx(c.height, c.width, CV_32FC1), my(c.height, c.width, CV_32FC1), outm;
+  std::vector<double> map_ms, remap_ms;
+  Baseline b;
+  for (int k = 0; k < c.frames; ++k) {
+    const FrameSettings f = settingsFor(c, s, k);
+    auto t0 = Clock::now();
+    const Mat3 R = f.camera.toWorld();
+    const double focal = f.camera.focalPx();
+    auto rows = [&](int y0, int y1) {
+      for (int y = y0; y < y1; ++y) {
+        float* px = mx.ptr<float>(y);
+        float* py = my.ptr<float>(y);
+        for (int x = 0; x < c.width; ++x) {
+          const Vec3 n = (R * Vec3(focal, -(x + 0.5 - c.width / 2.0), -(y + 0.5 - c.height / 2.0)))
+                             .normalized();
+          const SourceSample smp = evalGpuTable(*table, view, frame, n);
+          if (!smp.escaped()) {
+            px[x] = -1;
+            py[x] = -1;
+            continue;
+          }
+          const Eigen::Vector2d uv = equirectFromDirection(smp.direction);
+          px[x] = float(uv.x() * pano.cols - 0.5);
+          py[x] = float(uv.y() * pano.rows - 0.5);
+        }
+      }
+    };
+    const int nt = int(std::max(1u, std::thread::hardware_concurrency()));
+    std::vector<std::jthread> pool;
+    for (int t = 0; t < nt; ++t) {
+      pool.emplace_back(rows, c.height * t / nt, c.height * (t + 1) / nt);
+    }
+    pool.clear();
+    map_ms.push_back(msSince(t0));
+    t0 = Clock::now();
+    cv::remap(pano, outm, mx, my, cv::INTER_LINEAR, cv::BORDER_WRAP);
+    remap_ms.push_back(msSince(t0));
+    if (k == 0) {
+      Image img(c.width, c.height);
+      for (int y = 0; y < c.height; ++y) {
+        for (int x = 0; x < c.width; ++x) {
+          const cv::Vec3f v = outm.at<cv::Vec3f>(y, x);
+          float* d = img.px(x, y);
+          const bool dark = mx.at<float>(y, x) < 0;
+          d[0] = dark ? 0 : v[0];
+          d[1] = dark ? 0 : v[1];
+          d[2] = dark ? 0 : v[2];
+          d[3] = 1;
+        }
+      }
+      auto ref = loadImage(refPath(c, s));
+      const Quality q = compareImages(img, *ref, 1.0);
+      b.psnr = q.psnr_db;
+      b.ssim = q.ssim;
+    }
+  }
+  b.map_ms = median(map_ms);
+  b.remap_ms = median(remap_ms);
+  return b;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Config c;
+  int worker_threads = -1;
+  std::string worker_csv;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--fast") {
+      c.fast = true;
+    } else if (a == "--out" && i + 1 < argc) {
+      c.out = argv[++i];
+    } else if (a == "--worker" && i + 2 < argc) {
+      worker_threads = std::atoi(argv[++i]);
+      worker_csv = argv[++i];
+    } else {
+      std::fprintf(stderr, "usage: relcam_render_bench [--fast] [--out DIR]\n");
+      return 2;
+    }
+  }
+  if (c.fast) {
+    c.width = 320;
+    c.height = 180;
+    c.pano_width = 1024;
+    c.frames = 3;
+    c.ref_samples = 2;
+  }
+  if (worker_threads >= 0) return worker(c, worker_threads, worker_csv);
+  fs::create_directories(c.out);
+  const auto t_start = Clock::now();
+  // 1. References: the CPU renderer, exact map, the procedural grid evaluated per sample.
+  auto pano = loadPanoramaSource(fmt::format("grid:{}", c.pano_width));
+  FrameRenderer::Options ro;
+  ro.backend = Backend::kCpu;
+  ro.reference_samples = c.ref_samples;
+  auto cpu = FrameRenderer::create(*pano, ro);
+  for (const Scene& s : scenes()) {
+    FrameRenderer::Frame f;
+    f.view.metric = s.metric;
+    f.settings = settingsFor(c, s, 0);
+    const auto t0 = Clock::now();
+    auto ref = (*cpu)->render(f);
+    if (!ref || !writeExr(refPath(c, s), *ref, {}, false)) return 1;
+    std::fprintf(stderr, "reference %s: %.1f s\n", s.name.c_str(), msSince(t0) / 1000.0);
+  }
+  // 2. GL with 1 and 2 rasterizer threads, one process each.
+  std::string csv =
+      "scene,filter,threads,median_ms,min_ms,max_ms,readback_ms,psnr_db,ssim,context_ms,"
+      "compile_ms,panorama_ms,first_draw_ms\n";
+  for (int threads : {1, 2}) {
+    const fs::path part = fs::path(c.out) / fmt::format("gl_t{}.csv", threads);
+    setenv("LP_NUM_THREADS", std::to_string(threads).c_str(), 1);
+    std::vector<std::string> args = {"/proc/self/exe", "--worker", std::to_string(threads),
+                                     part.string(),    "--out",    c.out};
+    if (c.fast) args.push_back("--fast");
+    auto rc = runProgram(args);
+    if (!rc || *rc != 0) return std::fprintf(stderr, "worker with %d threads failed\n", threads), 1;
+    auto text = readFile(part, 1 << 20);
+    csv += *text;
+    fs::remove(part);
+  }
+  // 3. The CPU baseline.
+  Image eq = makeGridPanorama(c.pano_width);
+  cv::Mat pm(eq.height, eq.width, CV_32FC3);
+  for (int y = 0; y < eq.height; ++y) {
+    for (int x = 0; x < eq.width; ++x) {
+      const float* p = eq.px(x, y);
+      pm.at<cv::Vec3f>(y, x) = cv::Vec3f(p[0], p[1], p[2]);
+    }
+  }
+  std::string base_csv = "scene,map_ms,remap_ms,total_ms,psnr_db,ssim\n";
+  std::vector<std::pair<std::string, Baseline>> base;
+  for (const Scene& s : scenes()) {
+    const Baseline b = cpuBaseline(c, s, pm);
+    base.emplace_back(s.name, b);
+    base_csv += fmt::format("{},{:.2f},{:.2f},{:.2f},{:.2f},{:.4f}\n", s.name, b.map_ms, b.remap_ms,
+                            b.map_ms + b.remap_ms, b.psnr, b.ssim);
+  }
+  if (!writeFileAtomic(fs::path(c.out) / "render.csv", csv) ||
+      !writeFileAtomic(fs::path(c.out) / "render_baseline.csv", base_csv)) {
+    return 1;
+  }
+  // 4. Plot: ms per frame against PSNR, per scene and thread count.
+  std::string script = fmt::format(
+      "set datafile separator ','\nset key outside right\nset logscale x\nset grid\n"
+      "set xlabel 'ms per {}x{} frame (median)'\nset ylabel 'PSNR against the CPU reference (dB)'\n"
+      "set title 'relcam renderer: speed against error (OSMesa llvmpipe; CPU baseline: map + "
+      "cv::remap)'\nplot ",
+      c.width, c.height);
+  int idx = 0;
+  for (const Scene& s : scenes()) {
+    for (int threads : {1, 2}) {
+      script += fmt::format(
+          "{}'{}' skip 1 using ((stringcolumn(1) eq '{}' && $3 == {}) ? $4 : 1/0):8:2 with "
+          "labels point pt {} offset 1,0.6 font ',8' title '{} ({} thr)'",
+          idx++ ? ", " : "", (fs::path(c.out) / "render.csv").string(), s.name, threads,
+          threads == 1 ? 6 : 7, s.name, threads);
+    }
+    script += fmt::format(
+        ", '{}' skip 1 using ((stringcolumn(1) eq '{}') ? $4 : 1/0):5 with "
+        "points pt 5 ps 1.5 title '{} cv::remap'",
+        (fs::path(c.out) / "render_baseline.csv").string(), s.name, s.name);
+  }
+  script += "\n";
+  const fs::path png = fs::path(c.out) / "render_speed_vs_psnr.png";
+  if (auto ok = plotPng(png, script, 1300, 700); !ok) {
+    std::fprintf(stderr, "plot: %s\n", ok.error().describe().c_str());
+  }
+  // 5. The report, with the targets checked against this run.
+  auto row = [&](const std::string& scene, const std::string& filter, int threads) {
+    std::stringstream in(csv);
+    std::string line;
+    std::getline(in, line);
+    while (std::getline(in, line)) {
+      std::stringstream f(line);
+      std::vector<std::string> v;
+      std::string x;
+      while (std::getline(f, x, ',')) v.push_back(x);
+      if (v[0] == scene && v[1] == filter && std::stoi(v[2]) == threads) return v;
+    }
+    return std::vector<std::string>{};
+  };
+  auto num = [](const std::vector<std::string>& v, int i) {
+    return v.empty() ? 0.0 : std::stod(v[i]);
+  };
+  const auto bil2 = row("warp5", "bilinear", 2), bil_lens = row("schw3", "bilinear", 2),
+             fp_lens = row("schw3", "footprint", 2);
+  const double remap_total = base[0].second.map_ms + base[0].second.remap_ms;
+  const double first_frame = num(bil2, 9) + num(bil2, 10) + num(bil2, 12);
+  std::string rep = fmt::format(
+      "# Renderer: speed against error\n\n"
+      "Measured {} on {} ({} hardware threads), Mesa llvmpipe through OSMesa, {}x{} output from a "
+      "{}x{} procedural grid panorama (1024-texel cube faces at full size), camera moving over "
+      "{} frames; PSNR/SSIM of frame 0 against the CPU reference renderer ({}x{} jittered "
+      "samples per pixel, exact map, the grid evaluated per sample). Reproduce with\n\n"
+      "    cmake --preset dev && cmake --build build/dev --target relcam_render_bench\n"
+      "    build/dev/bench/relcam_render_bench{} --out bench\n\n"
+      "Total run time {:.0f} s.\n\n"
+      "![speed against error](render_speed_vs_psnr.png)\n\n"
+      "## OpenGL backend (per filter; 1 and 2 rasterizer threads)\n\n"
+      "| scene | filter | threads | median ms | min | max | readback ms | PSNR dB | SSIM | "
+      "context ms | compile ms | panorama ms | first draw ms |\n"
+      "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n{}\n"
+      "## CPU baseline: map build + cv::remap (bilinear)\n\n"
+      "| scene | map ms | remap ms | total ms | PSNR dB | SSIM |\n|---|---|---|---|---|---|\n{}\n"
+      "## Targets (this run)\n\n"
+      "| target | measured | met |\n|---|---|---|\n"
+      "| bilinear <= 30 ms per frame (warp5, 2 threads) | {:.1f} ms | {} |\n"
+      "| bilinear <= 0.6 x map + cv::remap (warp5) | {:.2f} x ({:.1f} ms vs {:.1f} ms) | {} |\n"
+      "| footprint <= 3 x bilinear (schw3, 2 threads) | {:.2f} x | {} |\n"
+      "| footprint >= bilinear + 3 dB (schw3) | {:+.2f} dB | {} |\n"
+      "| first frame (context + compile + first draw) <= 0.5 s | {:.0f} ms | {} |\n",
+      c.fast ? "(fast form: small sizes, not the reported figures)" : "", machine(),
+      std::thread::hardware_concurrency(), c.width, c.height, c.pano_width, c.pano_width / 2,
+      c.frames, c.ref_samples, c.ref_samples, c.fast ? " --fast" : "", msSince(t_start) / 1000.0,
+      csvToMarkdownRows(csv, 13), csvToMarkdownRows(base_csv, 6), num(bil2, 3),
+      num(bil2, 3) <= 30 ? "yes" : "no", num(bil2, 3) / remap_total, num(bil2, 3), remap_total,
+      num(bil2, 3) <= 0.6 * remap_total ? "yes" : "no", num(fp_lens, 3) / num(bil_lens, 3),
+      num(fp_lens, 3) <= 3 * num(bil_lens, 3) ? "yes" : "no", num(fp_lens, 7) - num(bil_lens, 7),
+      num(fp_lens, 7) >= num(bil_lens, 7) + 3 ? "yes" : "no", first_frame,
+      first_frame <= 500 ? "yes" : "no");
+  if (!writeFileAtomic(fs::path(c.out) / "RENDER.md", rep)) return 1;
+  for (const Scene& s : scenes()) fs::remove(refPath(c, s));
+  std::printf("%s", rep.c_str());
+  return 0;
+}
