@@ -15,7 +15,7 @@ PACKAGES=(
   # renderer: images, OpenGL (OSMesa headless, GLFW window, glad loader), movies, Xvfb for tests
   libopenimageio-dev openimageio-tools libosmesa6-dev libglfw3-dev python3-glad ffmpeg xvfb xauth
   # rig: Maestro over libusb, umockdev kernel-ABI emulation, YAML configs, image codecs
-  libusb-1.0-0-dev umockdev libumockdev-dev libyaml-cpp-dev libyaml-dev libopencv-dev
+  libusb-1.0-0-dev umockdev libumockdev-dev libyaml-cpp-dev libyaml-dev libopencv-dev libssl-dev
 )
 
 missing=()

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "cli_figures.h"
 #include "cli_render.h"
 #include "metric_options.h"
 #include "relcam/common/atomic_file.h"
@@ -289,6 +290,9 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
 
   detail::RenderOptions render_opts;
   CLI::App* rnd = detail::addRenderCommand(app, render_opts);
+  detail::FiguresOptions figures_opts;
+  figures_opts.panorama = RELCAM_DEFAULT_PANORAMA;
+  CLI::App* figs = detail::addFiguresCommand(app, figures_opts);
 
   try {
     app.parse(argc, argv);
@@ -305,6 +309,7 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   }
   if (fig->parsed()) return runFigure1(fig_dir, fig_points, out, err);
   if (rnd->parsed()) return detail::runRender(render_opts, out, err);
+  if (figs->parsed()) return detail::runFigures(figures_opts, out, err);
   return 2;
 }
 
