@@ -40,12 +40,8 @@ pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 
 add_subdirectory(common)
 add_subdirectory(render/physics)
-# Modules built by work in flight: each joins once its CMakeLists.txt exists.
-foreach(module render rig)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
-    add_subdirectory(${module})
-  endif()
-endforeach()
+add_subdirectory(render)
+add_subdirectory(rig)
 add_subdirectory(daemon)
 
 if(RELCAM_BUILD_TESTS)

@@ -1,8 +1,6 @@
 # render/: panoramas, output cameras, backends (OpenGL through OSMesa or GLFW; CPU reference),
 # filters, spectral shift, frame sequences and movies.
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/spectral/CMakeLists.txt)
-  add_subdirectory(spectral)
-endif()
+add_subdirectory(spectral)
 
 find_package(OpenImageIO REQUIRED CONFIG)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)

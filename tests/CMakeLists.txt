@@ -37,8 +37,5 @@ add_test(NAME sweep.full COMMAND relcam_sweep_test)
 set_tests_properties(sweep.full PROPERTIES LABELS "accuracy;slow" ENVIRONMENT
                      "RELCAM_SWEEP_RAYS=100000" TIMEOUT 3600)
 
-foreach(module render rig)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
-    add_subdirectory(${module})
-  endif()
-endforeach()
+add_subdirectory(render)
+add_subdirectory(rig)

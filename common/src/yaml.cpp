@@ -205,9 +205,8 @@ class Builder {
 
 Expected<Node> parseString(std::string_view text, std::string file_name, const Limits& limits) {
   if (text.size() > limits.max_bytes) {
-    return fail(ErrorCode::kInvalidArgument,
-                fmt::format("{}: {} bytes, more than the limit of {}", file_name, text.size(),
-                            limits.max_bytes));
+    return fail(ErrorCode::kInvalidArgument, fmt::format("{}: {} bytes, more than the limit of {}",
+                                                         file_name, text.size(), limits.max_bytes));
   }
   Builder b(std::make_shared<const std::string>(std::move(file_name)), limits);
   return b.run(text);
@@ -283,8 +282,7 @@ const Node* MapReader::optional(std::string_view key) {
   return (n == nullptr || n->isNull()) ? nullptr : n;
 }
 
-Expected<long long> MapReader::requiredInteger(std::string_view key, long long min,
-                                               long long max) {
+Expected<long long> MapReader::requiredInteger(std::string_view key, long long min, long long max) {
   auto n = required(key);
   if (!n) return std::unexpected(n.error());
   return asInteger(**n, min, max);
@@ -305,8 +303,8 @@ Expected<void> MapReader::finish() const {
     for (const auto& k : asked_) known += (known.empty() ? "" : ", ") + k;
     const Mark m = node_->keyMarks()[i];
     return fail(ErrorCode::kParse,
-                fmt::format("{}:{}:{}: unknown key '{}' in {} (known: {})", node_->file(),
-                            m.line, m.column, keys[i], what_, known));
+                fmt::format("{}:{}:{}: unknown key '{}' in {} (known: {})", node_->file(), m.line,
+                            m.column, keys[i], what_, known));
   }
   return {};
 }

@@ -15,6 +15,7 @@
 
 #include "cli_figures.h"
 #include "cli_render.h"
+#include "cli_rig.h"
 #include "metric_options.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/plot.h"
@@ -293,6 +294,7 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   detail::FiguresOptions figures_opts;
   figures_opts.panorama = RELCAM_DEFAULT_PANORAMA;
   CLI::App* figs = detail::addFiguresCommand(app, figures_opts);
+  auto run_rig = addRigCommands(app, out, err);
 
   try {
     app.parse(argc, argv);
@@ -310,6 +312,7 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   if (fig->parsed()) return runFigure1(fig_dir, fig_points, out, err);
   if (rnd->parsed()) return detail::runRender(render_opts, out, err);
   if (figs->parsed()) return detail::runFigures(figures_opts, out, err);
+  if (auto rc = run_rig()) return *rc;
   return 2;
 }
 

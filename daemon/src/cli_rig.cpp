@@ -13,6 +13,8 @@
 // as its rendering and writing, and the summary reports the simulated rig's time per shot; a
 // real rig runs on the system clock.
 
+#include "cli_rig.h"
+
 #include <fmt/format.h>
 #include <fmt/ostream.h>
 
@@ -58,7 +60,9 @@ std::string describePose(const rig::MountPose& p) {
 
 /// The clock for a rig: virtual time for the simulator, real time for hardware.
 std::unique_ptr<rig::Clock> clockFor(const rig::RigConfig& c) {
-  if (c.mount_driver == "sim") return std::make_unique<rig::ManualClock>();
+  if (c.mount_driver == "sim") {
+    return std::make_unique<rig::ManualClock>(std::chrono::system_clock::now());
+  }
   return std::make_unique<rig::SystemClock>();
 }
 

@@ -1,7 +1,5 @@
-if(TARGET relcam_spectral AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/spectral_test.cpp)
-  relcam_add_test(relcam_spectral_test LABELS unit
-    SOURCES spectral_test.cpp LIBS relcam::spectral)
-endif()
+relcam_add_test(relcam_spectral_test LABELS unit
+  SOURCES spectral_test.cpp LIBS relcam::spectral)
 
 relcam_add_test(relcam_gl_geometry_test LABELS integration
   SOURCES gl_geometry_test.cpp LIBS relcam::render)

@@ -1,0 +1,99 @@
+#pragma once
+// CaptureSession: runs a CapturePlan on a Mount and a Camera into a capture set.
+// Per shot: move (the mount waits for arrival and settles), capture a frame exposed after the
+// move ended, write the image and its record atomically. Shots already in the set are skipped
+// (resume). A failed step is retried up to max_attempts times in all when the failure is an
+// I/O fault (kIo: unplugged, timeout, latched error flags, stalled camera), reconnecting the
+// device first; other errors (limits, configuration) fail at once. On any failure and on
+// stop the head is parked (best effort) before run() returns; an emergency stop is not parked.
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+
+#include "relcam/rig/camera.h"
+#include "relcam/rig/capture_plan.h"
+#include "relcam/rig/capture_set.h"
+#include "relcam/rig/clock.h"
+#include "relcam/rig/mount.h"
+
+namespace relcam::rig {
+
+struct CaptureProgress {
+  enum class Event { kSkipped, kMoving, kCapturing, kWritten, kRetry, kParked, kFailed };
+  Event event = Event::kMoving;
+  std::size_t shot = 0;   ///< plan index
+  std::size_t done = 0;   ///< shots in the set
+  std::size_t total = 0;  ///< shots in the plan
+  int attempt = 1;
+  std::string message;  ///< the error for kRetry / kFailed
+};
+
+/// Where the time went, on the session's Clock (simulated time for the simulator).
+struct CaptureBudget {
+  Clock::Duration move{0};     ///< moveTo, settle included
+  Clock::Duration capture{0};  ///< waiting for and reading the frame
+  Clock::Duration write{0};    ///< encoding and writing image and record
+  Clock::Duration retry_wait{0};
+  /// Real (steady_clock) time of this process in capture (the simulator renders here) and in
+  /// write (PNG encoding, SHA-256, atomic writes): what the host adds to a real rig's time.
+  std::chrono::nanoseconds host_capture{0};
+  std::chrono::nanoseconds host_write{0};
+};
+
+struct CaptureSummary {
+  std::size_t total = 0;
+  std::size_t captured = 0;  ///< this run
+  std::size_t skipped = 0;   ///< already in the set (resume)
+  std::size_t retries = 0;
+  bool complete = false;
+  CaptureSetWriter::ResumeReport resume;
+  CaptureBudget budget;
+};
+
+struct CaptureOptions {
+  std::filesystem::path out_dir;
+  bool resume = true;    ///< continue a set in out_dir made with the same rig, camera and plan
+  int max_attempts = 3;  ///< per shot, first try included
+  Clock::Duration retry_delay = std::chrono::seconds(1);
+  bool park_when_done = true;
+  std::function<void(const CaptureProgress&)> progress;
+  /// Rig as configured (capture.json "rig").
+  nlohmann::json rig_json = nlohmann::json::object();
+  /// Ground truth for each shot (the simulator's true pose), written as "truth".
+  std::function<std::optional<MountPose>()> truth;
+};
+
+class CaptureSession {
+ public:
+  /// Everything passed in must outlive the session.
+  CaptureSession(Mount& mount, Camera& camera, Clock& clock, const CapturePlan& plan,
+                 CaptureOptions options);
+
+  /// Runs to completion, to the first unrecoverable failure, or to a stop. On failure the error
+  /// names the shot; the set on disk holds every shot taken before it.
+  Expected<CaptureSummary> run();
+  /// Thread-safe: finish the shot in flight, park, and return (run() fails with "stopped").
+  void requestStop() { stop_.store(true); }
+  /// Summary of the last run(), also after a failure.
+  [[nodiscard]] const CaptureSummary& summary() const { return summary_; }
+
+ private:
+  void report(CaptureProgress::Event e, std::size_t shot, int attempt, std::string message = {});
+  void parkQuietly();
+
+  Mount& mount_;
+  Camera& camera_;
+  Clock& clock_;
+  const CapturePlan& plan_;
+  CaptureOptions options_;
+  std::atomic<bool> stop_{false};
+  CaptureSummary summary_;
+  std::size_t done_ = 0;
+};
+
+}  // namespace relcam::rig

@@ -1,0 +1,64 @@
+#pragma once
+// Rig configuration (config/rig-*.yaml, docs/rig.md): which mount and camera drivers, the
+// servo channel map and pulse <-> angle mapping, soft limits, speed and acceleration limits,
+// settle time, camera mode and locked exposure. Parsed strictly with common/yaml.h: unknown
+// keys, wrong types and out-of-range values are errors naming file:line:column.
+
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "relcam/common/error.h"
+#include "relcam/rig/camera.h"
+#include "relcam/rig/clock.h"
+#include "relcam/rig/mount.h"
+#include "relcam/rig/servo_mount.h"
+#include "relcam/rig/sim_camera.h"
+#include "relcam/rig/sim_mount.h"
+#include "relcam/rig/v4l2_camera.h"
+
+namespace relcam::rig {
+
+struct RigConfig {
+  std::string name;
+  std::string source;  ///< file it came from
+
+  std::string mount_driver;    ///< "sim" | "maestro"
+  std::string maestro_serial;  ///< maestro: iSerialNumber, empty = the only one
+  maestro::Model maestro_model = maestro::Model::kMicro6;
+  bool maestro_model_set = false;
+  ServoMountConfig mount;
+  SimMountOptions sim_mount;
+
+  std::string camera_driver;                  ///< "sim" | "v4l2"
+  std::string camera_device;                  ///< v4l2: stable path (/dev/v4l/by-id/...)
+  std::string camera_pixel_format = "mjpeg";  ///< v4l2: mjpeg | yuyv
+  SimCameraOptions camera;                    ///< mode, field of view, exposure (all drivers)
+
+  /// The configuration as JSON, for capture.json "rig" (without `source`).
+  [[nodiscard]] nlohmann::json toJson() const;
+};
+
+[[nodiscard]] Expected<RigConfig> loadRigConfig(const std::filesystem::path& path);
+[[nodiscard]] Expected<RigConfig> parseRigConfig(std::string_view text, std::string file_name);
+
+/// A mount and a camera built from a config. The simulated camera looks along the simulated
+/// mount's true pose.
+struct Rig {
+  std::unique_ptr<UsbTransport> transport;  ///< maestro driver only
+  std::unique_ptr<V4l2Io> v4l2_io;          ///< v4l2 driver only
+  std::unique_ptr<Mount> mount;
+  std::unique_ptr<Camera> camera;
+  SimMount* sim_mount = nullptr;  ///< set for the sim driver (ground truth)
+  /// Ground truth for capture.json (sim mount), else empty.
+  [[nodiscard]] std::function<std::optional<MountPose>()> truth() const;
+};
+
+/// The driver registry: name -> factory (style.md: explicit, no self-registration).
+/// Devices are opened lazily (Mount::connect, Camera::open), so a rig is built without its
+/// hardware attached.
+[[nodiscard]] Expected<Rig> makeRig(const RigConfig& config, Clock& clock,
+                                    Environment environment = {});
+
+}  // namespace relcam::rig

@@ -1,0 +1,59 @@
+#pragma once
+// The simulated head: the real ServoMount and Maestro driver over a FakeMaestro, plus what a
+// real head adds beyond the controller's commanded pulse: gear backlash (the shaft lags by half
+// the backlash behind the direction it last moved in) and angle noise (a seeded Gaussian per
+// move). truePose() is the ground truth a simulated camera looks along; moveTo() returns what
+// the controller reports, as on real hardware.
+
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <random>
+
+#include "relcam/rig/fake_maestro.h"
+#include "relcam/rig/servo_mount.h"
+
+namespace relcam::rig {
+
+struct SimMountOptions {
+  maestro::Model model = maestro::Model::kMicro6;
+  std::string serial = "SIM00001";
+  double backlash_deg = 0.0;  ///< total play per axis (dolly: mm)
+  double noise_deg = 0.0;     ///< standard deviation per move (dolly: mm)
+  std::uint64_t seed = 1;
+};
+
+class SimMount final : public Mount {
+ public:
+  SimMount(Clock& clock, ServoMountConfig config, SimMountOptions options);
+
+  [[nodiscard]] std::string_view driver() const override { return "sim"; }
+  Expected<void> connect() override { return mount_.connect(); }
+  Expected<MountPose> moveTo(const MountPose& target) override;
+  Expected<MountStatus> status() override { return mount_.status(); }
+  Expected<MountPose> park() override;
+  Expected<MountPose> home() override;
+  void emergencyStop() override { mount_.emergencyStop(); }
+  void clearEmergencyStop() override { mount_.clearEmergencyStop(); }
+  [[nodiscard]] const MountLimits& limits() const override { return mount_.limits(); }
+
+  /// Where the axes really are after the last completed move (ground truth).
+  [[nodiscard]] MountPose truePose() const;
+  [[nodiscard]] FakeMaestro& device() { return *device_; }
+  [[nodiscard]] ServoMount& servoMount() { return mount_; }
+
+ private:
+  void settleTruth(const MountPose& reported);
+
+  SimMountOptions options_;
+  std::unique_ptr<FakeMaestro> device_;
+  ServoMount mount_;
+  std::mt19937_64 rng_;
+  mutable std::mutex mutex_;
+  MountPose truth_;
+  MountPose last_;
+  bool has_last_ = false;
+  int dir_[3] = {0, 0, 0};
+};
+
+}  // namespace relcam::rig

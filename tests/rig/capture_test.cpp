@@ -1,0 +1,494 @@
+// Simulated camera, capture-set format and CaptureSession on the simulated rig (the real
+// ServoMount + Maestro driver over the fake Maestro), including interrupted and faulty runs.
+
+#include <gtest/gtest.h>
+
+#include <cerrno>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "relcam/common/atomic_file.h"
+#include "relcam/common/sphere.h"
+#include "relcam/rig/capture_session.h"
+#include "relcam/rig/sim_camera.h"
+#include "relcam/rig/sim_mount.h"
+
+namespace relcam::rig {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+
+fs::path tempDir() {
+  auto d =
+      fs::temp_directory_path() / ("relcam-rig-" + std::to_string(::getpid()) + "-" +
+                                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
+  fs::remove_all(d);
+  return d;
+}
+
+ServoMountConfig simHead() {
+  ServoMountConfig c;
+  c.pan.channel = 0;
+  c.pan.us_per_unit = 1000.0 / 180.0;
+  c.pan.limits = {-180, 180};
+  c.pan.max_speed = 120;
+  c.pan.max_accel = 400;
+  c.tilt.channel = 1;
+  c.tilt.us_per_unit = 1000.0 / 180.0;
+  c.tilt.limits = {-90, 90};
+  c.tilt.max_speed = 120;
+  c.tilt.max_accel = 400;
+  c.tilt.park = -90;
+  c.settle = 200ms;
+  return c;
+}
+
+SimCameraOptions smallCamera() {
+  SimCameraOptions o;
+  o.width = 64;
+  o.height = 48;
+  o.hfov_deg = 60;
+  return o;
+}
+
+struct Rig {
+  ManualClock clock;
+  SimMount mount;
+  SimCamera camera;
+  explicit Rig(SimMountOptions mo = {})
+      : mount(clock, simHead(), mo),
+        camera(clock, smallCamera(), defaultEnvironment, [this] { return mount.truePose(); }) {}
+};
+
+CapturePlan smallPlan() {
+  PlanRequest rq;
+  rq.hfov_deg = 60;
+  rq.vfov_deg = verticalFov(60, 64, 48);
+  rq.overlap = 0.25;
+  rq.region = Region{-60, 60, -20, 20};
+  return *CapturePlan::make(rq);
+}
+
+std::vector<std::string> hashes(const fs::path& dir) {
+  auto set = readCaptureSet(dir);
+  EXPECT_TRUE(set) << set.error().message;
+  std::vector<std::string> h;
+  if (set) {
+    for (const auto& s : set->shots) h.push_back(s.sha256);
+  }
+  return h;
+}
+
+// --- sim camera -----------------------------------------------------------------------------
+
+TEST(SimCamera, CentrePixelLooksAlongTheCommandedDirection) {
+  ManualClock clock;
+  SimCameraOptions o = smallCamera();
+  o.width = 65;  // odd: a pixel centre on the optical axis
+  o.height = 49;
+  SimCamera cam(clock, o, defaultEnvironment, {});
+  const Frame f = cam.render(37.0, 21.0);
+  const Eigen::Vector3f c = defaultEnvironment(directionFromYawPitch(degToRad(37), degToRad(21)));
+  const std::size_t k = (24 * 65 + 32) * 3;
+  auto srgb = [](float v) {
+    return static_cast<int>(std::lround(
+        255 * (v <= 0.0031308f ? 12.92f * v : 1.055f * std::pow(v, 1 / 2.4f) - 0.055f)));
+  };
+  EXPECT_EQ(f.data[k], srgb(c.x()));
+  EXPECT_EQ(f.data[k + 1], srgb(c.y()));
+  EXPECT_EQ(f.data[k + 2], srgb(c.z()));
+  // The left edge of the image sees yaw less than the centre (yaw grows turning right).
+  auto env_yaw_probe = [&](const Eigen::Vector3d& d) {
+    const double y = radToDeg(yawPitchFromDirection(d).yaw);
+    return Eigen::Vector3f(static_cast<float>((y + 180) / 360), 0, 0);
+  };
+  SimCamera probe(clock, o, env_yaw_probe, {});
+  const Frame g = probe.render(0, 0);
+  EXPECT_LT(g.data[(24 * 65 + 0) * 3], g.data[(24 * 65 + 64) * 3]);
+  EXPECT_EQ(cam.render(37.0, 21.0).data, f.data);  // deterministic
+  EXPECT_NE(cam.render(37.5, 21.0).data, f.data);
+}
+
+TEST(SimCamera, DropsFramesExposedBeforeNotBefore) {
+  ManualClock clock;
+  SimCamera cam(clock, smallCamera(), defaultEnvironment, {});
+  ASSERT_TRUE(cam.open());
+  clock.advance(100ms);
+  const auto after = clock.now() + 5ms;
+  auto f = cam.capture(after);
+  ASSERT_TRUE(f);
+  EXPECT_GE(f->exposure_start, after);
+  EXPECT_LT(f->exposure_start - after, 33ms);
+  EXPECT_GE(clock.now(), f->exposure_start + 10ms);  // exposure 10 ms ran before it returned
+  cam.unplug();
+  auto u = cam.capture(clock.now());
+  ASSERT_FALSE(u);
+  EXPECT_EQ(u.error().sys_errno, ENODEV);
+  EXPECT_FALSE(cam.open());
+  cam.replug();
+  ASSERT_TRUE(cam.open());
+  cam.stallNext(1);
+  auto s = cam.capture(clock.now());
+  ASSERT_FALSE(s);
+  EXPECT_EQ(s.error().sys_errno, ETIMEDOUT);
+  EXPECT_TRUE(cam.capture(clock.now()));
+}
+
+// --- capture set ----------------------------------------------------------------------------
+
+TEST(CaptureSet, WritesReadsAndVerifies) {
+  const auto dir = tempDir();
+  ManualClock clock;
+  SimCamera cam(clock, smallCamera(), defaultEnvironment, {});
+  const auto plan = smallPlan();
+  auto w = CaptureSetWriter::open(dir, {{"name", "test"}}, cam.info().toJson(), plan.toJson(),
+                                  clock.wallNow(), false);
+  ASSERT_TRUE(w) << w.error().message;
+  ShotRecord r;
+  r.index = 2;
+  r.commanded = {10, 5, std::nullopt};
+  r.reported = {10.01, 5, std::nullopt};
+  r.time = formatUtc(clock.wallNow());
+  const Frame f = cam.render(10, 5);
+  auto rec = w->write(r, f);
+  ASSERT_TRUE(rec) << rec.error().message;
+  EXPECT_EQ(rec->file, "shot-00002.png");
+  // The record's hash is the file's.
+  auto bytes = readFile(dir / rec->file, 1 << 20);
+  ASSERT_TRUE(bytes);
+  EXPECT_EQ(rec->sha256, sha256Hex(std::span<const std::uint8_t>(
+                             reinterpret_cast<const std::uint8_t*>(bytes->data()), bytes->size())));
+  // PNG decodes to the same pixels (RGB order kept).
+  cv::Mat img = cv::imread((dir / rec->file).string(), cv::IMREAD_COLOR);
+  ASSERT_EQ(img.cols, 64);
+  EXPECT_EQ(img.at<cv::Vec3b>(10, 20)[2], f.data[(10 * 64 + 20) * 3]);      // R
+  EXPECT_EQ(img.at<cv::Vec3b>(10, 20)[0], f.data[(10 * 64 + 20) * 3 + 2]);  // B
+
+  auto set = readCaptureSet(dir);
+  ASSERT_TRUE(set) << set.error().message;
+  EXPECT_FALSE(set->complete);
+  ASSERT_EQ(set->shots.size(), 1u);
+  EXPECT_EQ(set->shots[0].reported.pan_deg, 10.01);
+  EXPECT_EQ(set->rig["name"], "test");
+  ASSERT_TRUE(w->finish());
+  EXPECT_TRUE(readCaptureSet(dir)->complete);
+  // The documented top-level keys.
+  auto j = nlohmann::json::parse(*readFile(dir / kCaptureJson, 1 << 20));
+  EXPECT_EQ(j["format"], "relcam.capture-set");
+  EXPECT_EQ(j["schema_version"], 1);
+  for (const char* key : {"created", "complete", "rig", "camera", "plan", "shots"}) {
+    EXPECT_TRUE(j.contains(key)) << key;
+  }
+  for (const char* key : {"index", "stop", "file", "commanded", "reported", "exposure", "time",
+                          "sha256", "width", "height"}) {
+    EXPECT_TRUE(j["shots"][0].contains(key)) << key;
+  }
+  // Tamper with the image: reading with verification fails and names the file.
+  std::ofstream(dir / rec->file, std::ios::binary | std::ios::app) << "x";
+  auto bad = readCaptureSet(dir);
+  ASSERT_FALSE(bad);
+  EXPECT_EQ(bad.error().code, ErrorCode::kCorrupt);
+  EXPECT_NE(bad.error().message.find("shot-00002.png"), std::string::npos);
+  EXPECT_TRUE(readCaptureSet(dir, false));
+}
+
+TEST(CaptureSet, RejectsHostileRecords) {
+  const auto dir = tempDir();
+  fs::create_directories(dir);
+  auto base = [] {
+    return nlohmann::json{
+        {"format", "relcam.capture-set"},        {"schema_version", 1},
+        {"created", "2026-01-01T00:00:00.000Z"}, {"complete", false},
+        {"rig", nlohmann::json::object()},       {"camera", nlohmann::json::object()},
+        {"plan", nlohmann::json::object()},      {"shots", nlohmann::json::array()}};
+  };
+  auto shot = [](std::string file) {
+    return nlohmann::json{{"index", 0},
+                          {"stop", 0},
+                          {"file", file},
+                          {"commanded", {{"pan_deg", 0}, {"tilt_deg", 0}}},
+                          {"reported", {{"pan_deg", 0}, {"tilt_deg", 0}}},
+                          {"exposure", {{"time_us", 1}, {"gain", 1}, {"white_balance_k", 5000}}},
+                          {"time", "t"},
+                          {"sha256", std::string(64, 'a')},
+                          {"width", 1},
+                          {"height", 1}};
+  };
+  auto tryRead = [&](const nlohmann::json& j) {
+    EXPECT_TRUE(writeFileAtomic(dir / kCaptureJson, j.dump()));
+    return readCaptureSet(dir, false);
+  };
+  EXPECT_TRUE(tryRead(base()));
+  auto j = base();
+  j["shots"].push_back(shot("../etc/passwd"));
+  EXPECT_EQ(tryRead(j).error().code, ErrorCode::kCorrupt);
+  j = base();
+  j["shots"].push_back(shot("a.png"));
+  j["shots"].push_back(shot("b.png"));
+  EXPECT_NE(tryRead(j).error().message.find("twice"), std::string::npos);
+  j = base();
+  j["schema_version"] = 2;
+  EXPECT_EQ(tryRead(j).error().code, ErrorCode::kUnsupported);
+  j = base();
+  j.erase("plan");
+  EXPECT_EQ(tryRead(j).error().code, ErrorCode::kCorrupt);
+  EXPECT_TRUE(writeFileAtomic(dir / kCaptureJson, std::string_view("{not json")));
+  EXPECT_EQ(readCaptureSet(dir).error().code, ErrorCode::kCorrupt);
+}
+
+// --- capture session ------------------------------------------------------------------------
+
+TEST(CaptureSession, CapturesThePlanAndParks) {
+  const auto dir = tempDir();
+  Rig rig;
+  const auto plan = smallPlan();
+  std::vector<CaptureProgress::Event> events;
+  CaptureOptions o;
+  o.out_dir = dir;
+  o.rig_json = {{"mount", "sim"}};
+  o.truth = [&] { return std::optional<MountPose>(rig.mount.truePose()); };
+  o.progress = [&](const CaptureProgress& p) { events.push_back(p.event); };
+  CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+  auto r = s.run();
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_TRUE(r->complete);
+  EXPECT_EQ(r->captured, plan.shots().size());
+  EXPECT_EQ(r->retries, 0u);
+  EXPECT_GT(r->budget.move, 200ms * plan.shots().size());  // settle at least
+  auto set = readCaptureSet(dir);
+  ASSERT_TRUE(set) << set.error().message;
+  EXPECT_TRUE(set->complete);
+  ASSERT_EQ(set->shots.size(), plan.shots().size());
+  for (std::size_t i = 0; i < set->shots.size(); ++i) {
+    const auto& rec = set->shots[i];
+    EXPECT_EQ(rec.index, i);
+    EXPECT_EQ(rec.commanded.pan_deg, plan.shots()[i].yaw_deg);
+    EXPECT_NEAR(rec.reported.pan_deg, rec.commanded.pan_deg, 0.05);  // 0.25 us quantisation
+    EXPECT_NEAR(rec.reported.tilt_deg, rec.commanded.tilt_deg, 0.05);
+    ASSERT_TRUE(rec.truth);
+  }
+  EXPECT_EQ(set->camera["width"], 64);
+  EXPECT_EQ(set->plan, plan.toJson());
+  EXPECT_EQ(events.back(), CaptureProgress::Event::kParked);
+  EXPECT_NEAR(rig.mount.truePose().tilt_deg, -90.0, 0.05);
+}
+
+TEST(CaptureSession, InterruptedCaptureResumesWithNothingLost) {
+  const auto plan = smallPlan();
+  ASSERT_GE(plan.shots().size(), 6u);
+  // Reference: one uninterrupted run.
+  const auto base = tempDir();
+  const auto ref_dir = base / "ref";
+  {
+    Rig rig;
+    CaptureOptions o;
+    o.out_dir = ref_dir;
+    CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+    ASSERT_TRUE(s.run());
+  }
+  const auto dir = base / "resumed";
+  std::vector<std::string> first_hashes;
+  {
+    Rig rig;
+    CaptureOptions o;
+    o.out_dir = dir;
+    CaptureSession* sp = nullptr;
+    o.progress = [&](const CaptureProgress& p) {
+      if (p.event == CaptureProgress::Event::kWritten && p.done == 4) sp->requestStop();
+    };
+    CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+    sp = &s;
+    auto r = s.run();
+    ASSERT_FALSE(r);
+    EXPECT_NE(r.error().message.find("stopped before shot 4"), std::string::npos);
+    EXPECT_NEAR(rig.mount.truePose().tilt_deg, -90.0, 0.05);  // parked on stop
+    first_hashes = hashes(dir);
+    ASSERT_EQ(first_hashes.size(), 4u);
+    EXPECT_FALSE(readCaptureSet(dir)->complete);
+  }
+  // A crash between an image and its record leaves a stray image: it is overwritten.
+  ASSERT_TRUE(writeFileAtomic(dir / "shot-00004.png", std::string_view("torn")));
+  {
+    Rig rig;  // a new process: fresh rig, same configuration
+    CaptureOptions o;
+    o.out_dir = dir;
+    CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+    auto r = s.run();
+    ASSERT_TRUE(r) << r.error().message;
+    EXPECT_TRUE(r->resume.resumed);
+    EXPECT_EQ(r->resume.kept, 4u);
+    EXPECT_EQ(r->skipped, 4u);
+    EXPECT_EQ(r->captured, plan.shots().size() - 4);
+  }
+  const auto final_hashes = hashes(dir);
+  ASSERT_EQ(final_hashes.size(), plan.shots().size());
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_EQ(final_hashes[i], first_hashes[i]);
+  // Byte-identical to the uninterrupted run (no noise, no backlash: deterministic).
+  EXPECT_EQ(final_hashes, hashes(ref_dir));
+  EXPECT_TRUE(readCaptureSet(dir)->complete);
+}
+
+TEST(CaptureSession, CorruptImageIsReshotOnResume) {
+  const auto plan = smallPlan();
+  const auto dir = tempDir();
+  {
+    Rig rig;
+    CaptureOptions o;
+    o.out_dir = dir;
+    ASSERT_TRUE(CaptureSession(rig.mount, rig.camera, rig.clock, plan, o).run());
+  }
+  const auto good = hashes(dir);
+  std::ofstream(dir / "shot-00001.png", std::ios::binary | std::ios::trunc) << "garbage";
+  Rig rig;
+  CaptureOptions o;
+  o.out_dir = dir;
+  auto r = CaptureSession(rig.mount, rig.camera, rig.clock, plan, o).run();
+  ASSERT_TRUE(r) << r.error().message;
+  ASSERT_EQ(r->resume.dropped.size(), 1u);
+  EXPECT_NE(r->resume.dropped[0].find("shot 1"), std::string::npos);
+  EXPECT_EQ(r->captured, 1u);
+  EXPECT_EQ(hashes(dir), good);
+}
+
+TEST(CaptureSession, ResumeWithAnotherPlanIsRefused) {
+  const auto dir = tempDir();
+  Rig rig;
+  CaptureOptions o;
+  o.out_dir = dir;
+  const auto plan = smallPlan();
+  ASSERT_TRUE(CaptureSession(rig.mount, rig.camera, rig.clock, plan, o).run());
+  PlanRequest rq = plan.request();
+  rq.overlap = 0.3;
+  const auto other = *CapturePlan::make(rq);
+  auto r = CaptureSession(rig.mount, rig.camera, rig.clock, other, o).run();
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("different plan"), std::string::npos);
+  o.resume = false;
+  auto r2 = CaptureSession(rig.mount, rig.camera, rig.clock, plan, o).run();
+  ASSERT_FALSE(r2);
+  EXPECT_NE(r2.error().message.find("already holds"), std::string::npos);
+}
+
+TEST(CaptureSession, UnplugMidMoveIsRetriedAfterReplug) {
+  const auto dir = tempDir();
+  Rig rig;
+  const auto plan = smallPlan();
+  int polls = 0;
+  bool unplugged = false;
+  rig.mount.device().setTransferHook([&](const ControlSetup& s) {
+    if (s.request == maestro::kGetVariables && ++polls == 30 && !unplugged) {
+      unplugged = true;
+      rig.mount.device().unplug();
+    }
+  });
+  std::vector<std::string> retries;
+  CaptureOptions o;
+  o.out_dir = dir;
+  o.progress = [&](const CaptureProgress& p) {
+    if (p.event == CaptureProgress::Event::kRetry) {
+      retries.push_back(p.message);
+      rig.mount.device().replug(true);  // power-cycled while away
+    }
+  };
+  auto r = CaptureSession(rig.mount, rig.camera, rig.clock, plan, o).run();
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_TRUE(unplugged);
+  EXPECT_EQ(r->retries, 1u);
+  ASSERT_EQ(retries.size(), 1u);
+  EXPECT_NE(retries[0].find("unplugged"), std::string::npos);
+  EXPECT_EQ(rig.mount.servoMount().maestro().openCount(), 2);
+  EXPECT_TRUE(readCaptureSet(dir)->complete);
+}
+
+TEST(CaptureSession, DeviceGoneForGoodFailsTheShotKeepsTheRestAndResumes) {
+  const auto dir = tempDir();
+  const auto plan = smallPlan();
+  {
+    Rig rig;
+    CaptureOptions o;
+    o.out_dir = dir;
+    o.max_attempts = 3;
+    o.progress = [&](const CaptureProgress& p) {
+      if (p.event == CaptureProgress::Event::kWritten && p.done == 3) rig.mount.device().unplug();
+    };
+    CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+    auto r = s.run();
+    ASSERT_FALSE(r);
+    EXPECT_EQ(r.error().sys_errno, ENOENT);  // still absent on the last attempt
+    EXPECT_NE(r.error().message.find("shot 3"), std::string::npos);
+    EXPECT_NE(r.error().message.find("gave up after 3 attempts"), std::string::npos);
+    EXPECT_EQ(s.summary().retries, 2u);
+    EXPECT_EQ(hashes(dir).size(), 3u);
+  }
+  Rig rig;  // plugged back in
+  CaptureOptions o;
+  o.out_dir = dir;
+  auto r = CaptureSession(rig.mount, rig.camera, rig.clock, plan, o).run();
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_EQ(r->skipped, 3u);
+  EXPECT_TRUE(readCaptureSet(dir)->complete);
+}
+
+TEST(CaptureSession, CameraStallAndLatchedErrorsAreTransient) {
+  const auto dir = tempDir();
+  Rig rig;
+  const auto plan = smallPlan();
+  CaptureOptions o;
+  o.out_dir = dir;
+  o.progress = [&](const CaptureProgress& p) {
+    if (p.event == CaptureProgress::Event::kWritten && p.done == 1) rig.camera.stallNext(1);
+    if (p.event == CaptureProgress::Event::kWritten && p.done == 2) {
+      rig.mount.device().latchErrors(maestro::kErrSerialOverrun);
+    }
+  };
+  auto r = CaptureSession(rig.mount, rig.camera, rig.clock, plan, o).run();
+  ASSERT_TRUE(r) << r.error().message;
+  EXPECT_EQ(r->retries, 2u);
+  EXPECT_EQ(rig.camera.opens(), 3);  // torn down and reopened after each fault
+  EXPECT_EQ(rig.mount.device().errors(), 0);
+}
+
+TEST(CaptureSession, OutOfReachPlanFailsBeforeMoving) {
+  const auto dir = tempDir();
+  Rig rig;
+  PlanRequest rq;  // full sphere
+  const auto plan = *CapturePlan::make(rq);
+  ServoMountConfig c = simHead();
+  c.pan.limits = {-135, 135};
+  ManualClock clock;
+  SimMount narrow(clock, c, {});
+  CaptureOptions o;
+  o.out_dir = dir;
+  auto r = CaptureSession(narrow, rig.camera, clock, plan, o).run();
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().code, ErrorCode::kInvalidArgument);
+  EXPECT_FALSE(fs::exists(dir));
+  EXPECT_TRUE(narrow.device().log().empty());
+}
+
+TEST(CaptureSession, EmergencyStopIsNotRetriedNorParked) {
+  const auto dir = tempDir();
+  Rig rig;
+  const auto plan = smallPlan();
+  int polls = 0;
+  rig.mount.device().setTransferHook([&](const ControlSetup& s) {
+    if (s.request == maestro::kGetVariables && ++polls == 40) rig.mount.emergencyStop();
+  });
+  CaptureOptions o;
+  o.out_dir = dir;
+  bool parked = false;
+  o.progress = [&](const CaptureProgress& p) {
+    parked |= p.event == CaptureProgress::Event::kParked;
+  };
+  CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+  auto r = s.run();
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().sys_errno, ECANCELED);
+  EXPECT_EQ(s.summary().retries, 0u);
+  EXPECT_FALSE(parked);
+}
+
+}  // namespace
+}  // namespace relcam::rig
