@@ -138,9 +138,9 @@ int worker(const Config& c, int threads, const fs::path& csv_out) {
   return 0;
 }
 
-/// The CPU baseline: source (u, v) of every pixel from the same GPU table, in float over rows on
-/// all cores (the compiler vectorises the arithmetic; atan2/asin are libm calls), then
-/// cv::remap (bilinear, horizontal wrap) of the equirectangular panorama.
+/// The CPU baseline: source (u, v) of every pixel from the same GPU table, scalar float over rows
+/// on all cores (atan2/acos are libm calls; not hand-vectorised), then cv::remap (bilinear,
+/// horizontal wrap) of the equirectangular panorama.
 struct Baseline {
   double map_ms = 0, remap_ms = 0, psnr = 0, ssim = 0;
 };
@@ -161,22 +161,58 @@ Baseline cpuBaseline(const Config& c, const Scene& s, const cv::Mat& pano) {
     auto t0 = Clock::now();
     const Mat3 R = f.camera.toWorld();
     const double focal = f.camera.focalPx();
+    // Float arithmetic throughout, the table lookup as the shader does it (branch-free run
+    // selection, two fetches, a lerp), then atan2/acos for the equirectangular coordinates.
+    const Eigen::Matrix3f Rf = R.cast<float>();
+    const float fx = float(focal), cx = c.width / 2.0f, cy = c.height / 2.0f;
+    const Eigen::Vector3f a = frame.a.cast<float>();
+    const auto& T = *table;
+    const int nseg = int(T.segments.size());
+    std::vector<float> lo(nseg), e(nseg), c0(nseg), inv(nseg), first(nseg), count(nseg);
+    std::vector<int> kind(nseg), esc(nseg);
+    for (int r = 0; r < nseg; ++r) {
+      const GpuSegment& g = T.segments[std::size_t(r)];
+      lo[r] = float(g.c_lo);
+      e[r] = float(g.edge_pole_distance);
+      c0[r] = float(g.coord0);
+      inv[r] = float(g.inv_step);
+      first[r] = float(g.first);
+      count[r] = float(g.count);
+      kind[r] = g.coord == GpuCoord::kLogEdge ? (g.c_edge < 0 ? 2 : 3) : int(g.coord);
+      esc[r] = g.status == physics::RayStatus::kEscaped;
+    }
+    const float* tex = T.texels.data();
+    const float W = float(pano.cols), H = float(pano.rows);
     auto rows = [&](int y0, int y1) {
       for (int y = y0; y < y1; ++y) {
         float* px = mx.ptr<float>(y);
         float* py = my.ptr<float>(y);
         for (int x = 0; x < c.width; ++x) {
-          const Vec3 n = (R * Vec3(focal, -(x + 0.5 - c.width / 2.0), -(y + 0.5 - c.height / 2.0)))
-                             .normalized();
-          const SourceSample smp = evalGpuTable(*table, view, frame, n);
-          if (!smp.escaped()) {
+          const Eigen::Vector3f n =
+              (Rf * Eigen::Vector3f(fx, cx - (x + 0.5f), cy - (y + 0.5f))).normalized();
+          const float cc = n.dot(a), omc = 0.5f * (n - a).squaredNorm(),
+                      opc = 0.5f * (n + a).squaredNorm();
+          int q = 0;
+          for (int j = 0; j + 1 < nseg; ++j) q += cc < lo[j] ? 1 : 0;
+          const float dist = std::max(kind[q] == 2 ? opc - e[q] : e[q] - omc, 1e-30f);
+          const float coord = kind[q] == 0   ? std::sqrt(omc)
+                              : kind[q] == 1 ? std::sqrt(opc)
+                                             : -std::log(dist);
+          const float t = std::clamp((coord - c0[q]) * inv[q], 0.0f, count[q] - 1.0f);
+          const float i0 = std::min(std::floor(t), count[q] - 2.0f), fr = t - i0;
+          const float* ta = tex + 4 * (int(first[q]) + int(i0));
+          const float A = ta[0] + fr * (ta[4] - ta[0]), P = ta[1] + fr * (ta[5] - ta[1]),
+                      Q = ta[2] + fr * (ta[6] - ta[2]);
+          const Eigen::Vector3f tv = n - cc * a;
+          const Eigen::Vector3f sv = A * a + P * tv + Q * a.cross(tv);
+          if (!esc[q]) {
             px[x] = -1;
             py[x] = -1;
             continue;
           }
-          const Eigen::Vector2d uv = equirectFromDirection(smp.direction);
-          px[x] = float(uv.x() * pano.cols - 0.5);
-          py[x] = float(uv.y() * pano.rows - 0.5);
+          const float sn = sv.norm();
+          px[x] = (std::atan2(-sv.y(), sv.x()) * 0.15915494f + 0.5f) * W - 0.5f;
+          py[x] = std::acos(std::clamp(sv.z() / sn, -1.0f, 1.0f)) * 0.31830989f * H - 0.5f;
         }
       }
     };

@@ -150,7 +150,8 @@ struct GlRenderer::Impl {
   GLint loc(const char* name) const { return glGetUniformLocation(program, name); }
 
   /// The program specialised for one combination of the compile-time switches.
-  Expected<GLuint> variant(int projection, bool boost, bool closed, int filter, bool doppler);
+  Expected<GLuint> variant(int projection, bool boost, bool closed, int filter, bool doppler,
+                           int nseg, int ss);
 };
 
 namespace {
@@ -188,11 +189,12 @@ GlRenderer::GlRenderer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 GlRenderer::~GlRenderer() = default;
 
 Expected<GLuint> GlRenderer::Impl::variant(int projection, bool boost, bool closed, int filter,
-                                           bool doppler) {
+                                           bool doppler, int runs, int ss) {
   const std::string defines = fmt::format(
       "#define RELCAM_PROJECTION {}\n#define RELCAM_BOOST {}\n#define RELCAM_MAP {}\n"
-      "#define RELCAM_FILTER {}\n#define RELCAM_DOPPLER {}\n",
-      projection, boost ? 1 : 0, closed ? 1 : 0, filter, doppler ? 1 : 0);
+      "#define RELCAM_FILTER {}\n#define RELCAM_DOPPLER {}\n#define RELCAM_NSEG {}\n"
+      "#define RELCAM_SS {}\n",
+      projection, boost ? 1 : 0, closed ? 1 : 0, filter, doppler ? 1 : 0, runs, ss);
   if (auto it = programs.find(defines); it != programs.end()) return it->second;
   std::string fragment = "#version 450 core\n" + defines + std::string(detail::kFragmentShader);
   const std::string_view marker = "//@SHIFT_GLSL@";
@@ -224,7 +226,7 @@ Expected<std::unique_ptr<GlRenderer>> GlRenderer::create() {
   if (!vs) return std::unexpected(vs.error());
   impl->vertex_shader = *vs;
   // The common variant now, so that a broken shader fails here rather than at the first frame.
-  if (auto p = impl->variant(0, false, false, int(Filter::kBilinear), false); !p) {
+  if (auto p = impl->variant(0, false, false, int(Filter::kBilinear), false, 2, 1); !p) {
     return std::unexpected(p.error());
   }
   glGenVertexArrays(1, &impl->vao);
@@ -329,8 +331,9 @@ Expected<void> GlRenderer::draw(const FrameSettings& s, int viewport_w, int view
     return fail(ErrorCode::kInvalidArgument, "draw: panorama and view must be set first");
   }
   if (auto ok = s.camera.validate(); !ok) return ok;
+  const int ss = s.filter.filter == Filter::kSupersample ? std::max(1, s.filter.supersample) : 1;
   auto prog = m.variant(int(s.camera.projection), m.boosted, m.closed_form, int(s.filter.filter),
-                        s.doppler);
+                        s.doppler, m.closed_form ? 0 : m.nseg, ss);
   if (!prog) return std::unexpected(prog.error());
   m.program = *prog;
   glUseProgram(m.program);
@@ -350,7 +353,6 @@ Expected<void> GlRenderer::draw(const FrameSettings& s, int viewport_w, int view
     glUniform1f(m.loc("u_sr_one_minus_beta"), float(1.0 - m.sr_beta));
     glUniform1f(m.loc("u_sr_gamma"), float(1.0 / std::sqrt((1.0 - m.sr_beta) * (1.0 + m.sr_beta))));
   } else {
-    glUniform1i(m.loc("u_nseg"), m.nseg);
     glUniform4fv(m.loc("u_seg0"), kMaxGpuSegments, m.seg0);
     glUniform4fv(m.loc("u_seg1"), kMaxGpuSegments, m.seg1);
     glUniform1iv(m.loc("u_seg_escaped"), kMaxGpuSegments, m.escaped);
@@ -359,7 +361,6 @@ Expected<void> GlRenderer::draw(const FrameSettings& s, int viewport_w, int view
   glUniform1f(m.loc("u_focal"), float(s.camera.focalPx()));
   const Eigen::Matrix3f r = s.camera.toWorld().cast<float>();
   glUniformMatrix3fv(m.loc("u_cam_to_world"), 1, GL_FALSE, r.data());  // column-major
-  glUniform1i(m.loc("u_ss"), std::max(1, s.filter.supersample));
   glUniform1i(m.loc("u_max_taps"), std::max(2, s.filter.max_taps));
   glUniform1f(m.loc("u_lod_scale"), float(std::exp2(s.lod_bias)));
   glUniform4f(m.loc("u_no_source"), s.no_source.x(), s.no_source.y(), s.no_source.z(),

@@ -19,7 +19,7 @@ void main() {
 //   RELCAM_PROJECTION (0 pinhole, 1 equirect, 2 fisheye), RELCAM_BOOST (0/1),
 //   RELCAM_MAP (0 texel table, 1 special relativity in closed form),
 //   RELCAM_FILTER (0 nearest, 1 bilinear, 2 trilinear, 3 footprint, 4 supersample),
-//   RELCAM_DOPPLER (0/1)
+//   RELCAM_DOPPLER (0/1), RELCAM_NSEG (texel runs of the table), RELCAM_SS (N of N x N)
 // so that every branch on them folds away: llvmpipe executes masked-off code, and one shader
 // with all paths costs about 25x a specialised one per 1080p frame.
 const std::string_view kFragmentShader = R"glsl(
@@ -33,13 +33,11 @@ uniform vec3 u_boost_dir;
 uniform float u_beta, u_gamma, u_one_minus_beta;
 uniform vec3 u_axis;          // the metric's axis a (world)
 uniform float u_sr_beta, u_sr_gamma, u_sr_one_minus_beta;
-uniform int u_nseg;
 uniform vec4 u_seg0[16];      // c_lo, c_hi, edge distance from its pole, coordinate kind
 uniform vec4 u_seg1[16];       // coord0, inv_step, first texel, texel count
 uniform int u_seg_escaped[16];
 uniform samplerBuffer u_table;  // RGBA32F: cos theta_src, B cos dphi, B sin dphi, ln ratio
 uniform samplerCube u_pano;
-uniform int u_ss;             // supersample: N x N
 uniform int u_max_taps;       // footprint: taps along the major axis
 uniform float u_lod_scale;    // 2^lod_bias
 uniform vec4 u_no_source;
@@ -111,32 +109,32 @@ Lookup lookupTable(float c, float omc, float opc) {
     L.dP = u_sr_beta / (u_sr_gamma * den * den);
     return L;
   }
-  for (int k = 0; k < u_nseg; ++k) {
-    vec4 s0 = u_seg0[k];
-    if (c < s0.x || c > s0.y) continue;
-    if (u_seg_escaped[k] == 0) return L;
-    vec4 s1 = u_seg1[k];
-    // kind 0: u = sqrt(1 - c); 1: u = sqrt(1 + c); 2, 3: y = -ln(c - c_edge) for an edge in
-    // the southern (2) or northern (3) hemisphere, s0.z = 1 + c_edge or 1 - c_edge.
-    int kind = int(s0.w + 0.5);
-    float dist = max(kind == 2 ? opc - s0.z : s0.z - omc, 1e-30);
-    float coord = kind == 0 ? sqrt(omc) : kind == 1 ? sqrt(opc) : -log(dist);
-    float t = clamp((coord - s1.x) * s1.y, 0.0, s1.w - 1.0);
-    float i0 = min(floor(t), s1.w - 2.0);
-    float f = t - i0;
-    int base = int(s1.z) + int(i0);
-    vec4 a = texelFetch(u_table, base);
-    vec4 b = texelFetch(u_table, base + 1);
-    vec4 v = mix(a, b, f);
-    float half_step = 0.5 / s1.y;
-    float dcoord = kind == 0 ? -0.5 / max(coord, half_step)
-                 : kind == 1 ? 0.5 / max(coord, half_step) : -1.0 / dist;
-    vec4 dv = (b - a) * (s1.y * dcoord);
-    L.ok = true;
-    L.A = v.x; L.P = v.y; L.Q = v.z; L.lnr = v.w;
-    L.dA = dv.x; L.dP = dv.y; L.dQ = dv.z;
-    return L;
-  }
+  // The runs are sorted by c, descending, and tile [-1, 1]: the run of c is the number of
+  // runs whose lower end lies above it. Branch-free, one pair of fetches (llvmpipe pays for
+  // every masked-off path, so no search loop with early returns).
+  int k = 0;
+  for (int j = 0; j + 1 < RELCAM_NSEG; ++j) k += c < u_seg0[j].x ? 1 : 0;
+  vec4 s0 = u_seg0[k];
+  vec4 s1 = u_seg1[k];
+  // kind 0: u = sqrt(1 - c); 1: u = sqrt(1 + c); 2, 3: y = -ln(c - c_edge) for an edge in
+  // the southern (2) or northern (3) hemisphere, s0.z = 1 + c_edge or 1 - c_edge.
+  int kind = int(s0.w + 0.5);
+  float dist = max(kind == 2 ? opc - s0.z : s0.z - omc, 1e-30);
+  float coord = kind == 0 ? sqrt(omc) : kind == 1 ? sqrt(opc) : -log(dist);
+  float t = clamp((coord - s1.x) * s1.y, 0.0, max(s1.w - 1.0, 0.0));
+  float i0 = max(min(floor(t), s1.w - 2.0), 0.0);
+  float f = t - i0;
+  int base = int(s1.z) + int(i0);
+  vec4 a = texelFetch(u_table, base);
+  vec4 b = texelFetch(u_table, base + 1);
+  vec4 v = mix(a, b, f);
+  float half_step = 0.5 / max(s1.y, 1e-30);
+  float dcoord = kind == 0 ? -0.5 / max(coord, half_step)
+               : kind == 1 ? 0.5 / max(coord, half_step) : -1.0 / dist;
+  vec4 dv = (b - a) * (s1.y * dcoord);
+  L.ok = u_seg_escaped[k] != 0;
+  L.A = v.x; L.P = v.y; L.Q = v.z; L.lnr = v.w;
+  L.dA = dv.x; L.dP = dv.y; L.dQ = dv.z;
   return L;
 }
 
@@ -233,16 +231,19 @@ void main() {
   if (RELCAM_FILTER == 4) {
     vec4 sum = vec4(0.0);
     vec2 corner = floor(p);
-    for (int j = 0; j < u_ss; ++j) {
-      for (int i = 0; i < u_ss; ++i) {
-        vec2 q = corner + (vec2(i, j) + 0.5) / float(u_ss);
+    for (int j = 0; j < RELCAM_SS; ++j) {
+      for (int i = 0; i < RELCAM_SS; ++i) {
+        vec2 q = corner + (vec2(i, j) + 0.5) / float(RELCAM_SS);
         vec3 v;
-        if (!cameraDir(q, v)) { sum += u_no_source; continue; }
+        bool inside = cameraDir(q, v);
         Mapped m = mapView(v);
-        sum += m.ok ? shifted(textureLod(u_pano, normalize(m.S), 0.0), m.lnr) : u_no_source;
+        // Sample unconditionally and select: a texture fetch under a divergent branch is slow
+        // on llvmpipe.
+        vec4 c = shifted(textureLod(u_pano, normalize(m.S), 0.0), m.lnr);
+        sum += inside && m.ok ? c : u_no_source;
       }
     }
-    o_color = sum / float(u_ss * u_ss);
+    o_color = sum / float(RELCAM_SS * RELCAM_SS);
     return;
   }
   o_color = shade(p);
