@@ -280,18 +280,22 @@ int main(int argc, char** argv) {
   if (worker_threads >= 0) return worker(c, worker_threads, worker_csv);
   fs::create_directories(c.out);
   const auto t_start = Clock::now();
-  // 1. References: the CPU renderer, exact map, the procedural grid evaluated per sample.
+  // 1. References: the CPU renderer with the exact map, N x N jittered samples per pixel, each
+  //    looked up bilinearly in the same cube faces the GL backend uploads: the differences
+  //    measure filtering and the table, not the texture's own resolution.
   auto pano = loadPanoramaSource(fmt::format("grid:{}", c.pano_width));
-  FrameRenderer::Options ro;
-  ro.backend = Backend::kCpu;
-  ro.reference_samples = c.ref_samples;
-  auto cpu = FrameRenderer::create(*pano, ro);
+  const CubeFaces ref_faces = pano->cube(pano->faceSize());
   for (const Scene& s : scenes()) {
-    FrameRenderer::Frame f;
-    f.view.metric = s.metric;
-    f.settings = settingsFor(c, s, 0);
+    auto map = makeReferenceMap(s.metric, physics::MapMethod::kAuto,
+                                cameraBudgetRad(settingsFor(c, s, 0).camera, 0.05));
+    if (!map) return 1;
+    ExactView view(ViewSpec{s.metric, 0.0, 0.0, std::nullopt}, std::move(*map));
+    ReferenceSettings rs;
+    rs.samples_per_axis = c.ref_samples;
     const auto t0 = Clock::now();
-    auto ref = (*cpu)->render(f);
+    auto ref = std::optional<Image>(renderReference(
+        settingsFor(c, s, 0).camera, view,
+        [&ref_faces](const Vec3& d) { return sampleCube(ref_faces, d); }, rs));
     if (!ref || !writeExr(refPath(c, s), *ref, {}, false)) return 1;
     std::fprintf(stderr, "reference %s: %.1f s\n", s.name.c_str(), msSince(t0) / 1000.0);
   }
@@ -378,13 +382,16 @@ int main(int argc, char** argv) {
   const auto bil2 = row("warp5", "bilinear", 2), bil_lens = row("schw3", "bilinear", 2),
              fp_lens = row("schw3", "footprint", 2);
   const double remap_total = base[0].second.map_ms + base[0].second.remap_ms;
-  const double first_frame = num(bil2, 9) + num(bil2, 10) + num(bil2, 12);
+  const auto first2 = row("warp5", "nearest", 2);  // the first frame the process drew
+  const double first_frame = num(first2, 9) + num(first2, 10) + num(first2, 12);
   std::string rep = fmt::format(
       "# Renderer: speed against error\n\n"
       "Measured {} on {} ({} hardware threads), Mesa llvmpipe through OSMesa, {}x{} output from a "
       "{}x{} procedural grid panorama (1024-texel cube faces at full size), camera moving over "
       "{} frames; PSNR/SSIM of frame 0 against the CPU reference renderer ({}x{} jittered "
-      "samples per pixel, exact map, the grid evaluated per sample). Reproduce with\n\n"
+      "samples per pixel, exact map, each sample bilinear in the same cube faces). First frame = "
+      "context + shader compile + first draw (the panorama's conversion to cube faces is listed "
+      "apart). Reproduce with\n\n"
       "    cmake --preset dev && cmake --build build/dev --target relcam_render_bench\n"
       "    build/dev/bench/relcam_render_bench{} --out bench\n\n"
       "Total run time {:.0f} s.\n\n"

@@ -2,7 +2,8 @@
 # Builds and runs every test: the dev build (-Werror) with the default test set (unit,
 # accuracy, the fast form of the dense sweep), then the same tests under AddressSanitizer and
 # UndefinedBehaviorSanitizer, then the benchmark in its fast form (a smoke run; the committed
-# bench/REPORT.md comes from the full run). Slow sweeps: ctest --preset accuracy -L slow.
+# bench/REPORT.md and bench/RENDER.md come from the full runs). Slow sweeps:
+# ctest --preset accuracy -L slow.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/install-deps.sh
@@ -16,3 +17,4 @@ for preset in dev asan-ubsan; do
 done
 echo "== benchmark (fast form)"
 ./build/dev/bench/relcam_bench --fast --out build/dev/bench-fast
+./build/dev/bench/relcam_render_bench --fast --out build/dev/bench-fast

@@ -6,6 +6,7 @@
 #include <charconv>
 #include <cmath>
 #include <filesystem>
+#include <future>
 #include <map>
 #include <ostream>
 #include <sstream>
@@ -278,12 +279,23 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
     fmt::print(err, "relcam render: cannot create {}: {}\n", dir.string(), ec.message());
     return 1;
   }
+  // Frame k+1 renders while frame k is encoded and written (two cores: about 2x).
+  std::future<Expected<void>> pending;
+  auto finishPending = [&]() -> bool {
+    if (!pending.valid()) return true;
+    if (auto ok = pending.get(); !ok) {
+      fmt::print(err, "relcam render: {}\n", ok.error().describe());
+      return false;
+    }
+    return true;
+  };
   for (int k = 0; k < o.frames; ++k) {
     const double t = o.frames > 1 ? double(k) / (o.frames - 1) : 0.0;
     render::FrameRenderer::Frame f = base->frame;
     if (keys) {
       if (auto ok = render::applyKeyframes(*keys, t, f); !ok) {
         fmt::print(err, "relcam render: frame {}: {}\n", k, ok.error().describe());
+        finishPending();
         return 2;
       }
     }
@@ -291,13 +303,14 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
     auto img = (*renderer)->render(f, &rep);
     if (!img) {
       fmt::print(err, "relcam render: frame {}: {}\n", k, img.error().describe());
+      finishPending();
       return 1;
     }
+    if (!finishPending()) return 1;
     const fs::path path = dir / fmt::format("frame_{:05d}.png", k);
-    if (auto ok = render::writePng(path, *img, png); !ok) {
-      fmt::print(err, "relcam render: {}\n", ok.error().describe());
-      return 1;
-    }
+    pending = std::async(std::launch::async, [path, png, frame = std::move(*img)] {
+      return render::writePng(path, frame, png);
+    });
     if (!o.quiet) {
       fmt::print(
           err, "relcam render: frame {}/{} t={:.3f} {} {:.1f} ms (draw {:.1f}, readback {:.1f})\n",
@@ -305,6 +318,7 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
           rep.timing.readback_ms);
     }
   }
+  if (!finishPending()) return 1;
   if (!o.movie.empty()) {
     auto ok = render::encodeMovie(dir / "frame_%05d.png", o.fps, o.movie);
     if (!ok) {

@@ -82,6 +82,7 @@ Expected<void> writeWithOiio(const std::filesystem::path& path, const std::strin
                              const OIIO::ImageSpec& spec, const void* pixels,
                              OIIO::TypeDesc pixel_type) {
   std::vector<unsigned char> buffer;
+  buffer.reserve(std::size_t(spec.image_bytes()) / 2 + 4096);
   OIIO::Filesystem::IOVecOutput proxy(buffer);
   auto out = OIIO::ImageOutput::create(format_name);
   if (!out) {
@@ -137,16 +138,42 @@ Expected<void> writePng(const std::filesystem::path& path, const Image& image,
                         const PngOptions& options) {
   if (image.empty()) return fail(ErrorCode::kInvalidArgument, "writePng: empty image");
   const float scale = float(std::exp2(options.exposure_ev));
-  std::vector<unsigned char> bytes(image.rgba.size());
-  for (std::size_t i = 0; i < image.rgba.size(); ++i) {
-    const bool alpha = (i % 4) == 3;
-    float v = image.rgba[i];
-    if (!std::isfinite(v)) v = 0.0f;
-    v = alpha ? std::clamp(v, 0.0f, 1.0f) : linearToSrgb(toneMap(v * scale, options.tone_map));
-    bytes[i] = static_cast<unsigned char>(std::lround(v * 255.0f));
+  // sRGB encoding through a table over [0, 1] in steps of 2^-16 instead of a pow() per
+  // channel (the finest code interval, at the dark end, is 3e-4 wide: only values within
+  // 1.5e-5 of a threshold can round the other way).
+  static const std::vector<unsigned char> codes = [] {
+    std::vector<unsigned char> t(65537);
+    for (std::size_t k = 0; k < t.size(); ++k) {
+      t[k] = static_cast<unsigned char>(std::lround(linearToSrgb(float(k) / 65536.0f) * 255.0f));
+    }
+    return t;
+  }();
+  // Alpha is written only where some pixel is not fully covered.
+  bool opaque = true;
+  for (std::size_t i = 3; i < image.rgba.size() && opaque; i += 4) opaque = image.rgba[i] >= 1.0f;
+  const int nch = opaque ? 3 : 4;
+  const std::size_t n = std::size_t(image.width) * std::size_t(image.height);
+  std::vector<unsigned char> bytes(n * std::size_t(nch));
+  for (std::size_t p = 0; p < n; ++p) {
+    const float* src = &image.rgba[p * 4];
+    unsigned char* dst = &bytes[p * std::size_t(nch)];
+    for (int c = 0; c < 3; ++c) {
+      float v = src[c];
+      if (!std::isfinite(v)) v = 0.0f;
+      v = std::clamp(toneMap(v * scale, options.tone_map), 0.0f, 1.0f);
+      dst[c] = codes[std::size_t(v * 65536.0f + 0.5f)];
+    }
+    if (nch == 4) {
+      const float a = std::isfinite(src[3]) ? std::clamp(src[3], 0.0f, 1.0f) : 0.0f;
+      dst[3] = static_cast<unsigned char>(std::lround(a * 255.0f));
+    }
   }
-  OIIO::ImageSpec spec(image.width, image.height, 4, OIIO::TypeDesc::UINT8);
+  OIIO::ImageSpec spec(image.width, image.height, nch, OIIO::TypeDesc::UINT8);
   spec.attribute("oiio:ColorSpace", "sRGB");
+  // zlib level 1 and the Sub filter only: several times faster than the defaults for 10-20 %
+  // more bytes; movie frames are written at video rates.
+  spec.attribute("png:compressionLevel", options.compression_level);
+  spec.attribute("png:filter", 16);  // PNG_FILTER_SUB
   return writeWithOiio(path, "png", spec, bytes.data(), OIIO::TypeDesc::UINT8);
 }
 

@@ -38,6 +38,41 @@ Vec3 cubeFaceDirection(int face, double s, double t) {
   return r.normalized();
 }
 
+Rgba sampleCube(const CubeFaces& faces, const Vec3& d) {
+  // Face selection and (sc, tc, ma) as the GL specification's cube-map table.
+  const double ax = std::abs(d.x()), ay = std::abs(d.y()), az = std::abs(d.z());
+  int face;
+  double sc, tc, ma;
+  if (ax >= ay && ax >= az) {
+    face = d.x() > 0 ? 0 : 1;
+    ma = ax;
+    sc = d.x() > 0 ? -d.z() : d.z();
+    tc = -d.y();
+  } else if (ay >= az) {
+    face = d.y() > 0 ? 2 : 3;
+    ma = ay;
+    sc = d.x();
+    tc = d.y() > 0 ? d.z() : -d.z();
+  } else {
+    face = d.z() > 0 ? 4 : 5;
+    ma = az;
+    sc = d.z() > 0 ? d.x() : -d.x();
+    tc = -d.y();
+  }
+  const Image& img = faces[std::size_t(face)];
+  const int n = img.width;
+  const double x = (sc / ma + 1.0) * 0.5 * n - 0.5, y = (tc / ma + 1.0) * 0.5 * n - 0.5;
+  const double fx = std::floor(x), fy = std::floor(y);
+  const float wx = float(x - fx), wy = float(y - fy);
+  auto at = [&](long i, long j) {
+    return Eigen::Map<const Rgba>(
+        img.px(int(std::clamp<long>(i, 0, n - 1)), int(std::clamp<long>(j, 0, n - 1))));
+  };
+  const long i0 = long(fx), j0 = long(fy);
+  return (1 - wy) * ((1 - wx) * at(i0, j0) + wx * at(i0 + 1, j0)) +
+         wy * ((1 - wx) * at(i0, j0 + 1) + wx * at(i0 + 1, j0 + 1));
+}
+
 CubeFaces cubeFromFunction(int n, const std::function<Rgba(const Vec3&)>& fn) {
   CubeFaces faces;
   for (int f = 0; f < 6; ++f) {

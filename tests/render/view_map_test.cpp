@@ -154,6 +154,26 @@ TEST(GpuTable, MirrorMatchesTheTableWithinBudget) {
   }
 }
 
+TEST(Panorama, CubeFacesRoundTripDirections) {
+  // Faces of the direction function, sampled back: every direction finds itself (to the
+  // bilinear chord error of 64-texel faces).
+  const CubeFaces faces = cubeFromFunction(64, directionColour);
+  for (int i = 0; i < 2000; ++i) {
+    const double yaw = -kPi + 2 * kPi * ((i * 37) % 2000) / 2000.0;
+    const double pitch = -kPi / 2 + kPi * (i + 0.5) / 2000.0;
+    const Vec3 d = directionFromYawPitch(yaw, pitch);
+    const Rgba c = sampleCube(faces, d);
+    const Vec3 got = Vec3(c.x(), c.y(), c.z()).normalized();
+    EXPECT_LT(angleBetween(got, d), 0.02) << yaw << " " << pitch;
+  }
+  // And the equirectangular sampler agrees with the cube built from it.
+  const Image eq = makeGridPanorama(512);
+  const CubeFaces grid = cubeFromEquirect(eq, 128);
+  const Rgba a = sampleCube(grid, directionFromYawPitch(0.3, 0.2));
+  const Rgba b = sampleEquirect(eq, directionFromYawPitch(0.3, 0.2));
+  EXPECT_NEAR((a - b).norm(), 0.0, 0.1);
+}
+
 TEST(GpuTable, SpecialRelativityIsClosedForm) {
   const GpuTable t = specialRelativityGpuTable(0.9);
   EXPECT_TRUE(t.texels.empty());

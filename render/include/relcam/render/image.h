@@ -45,6 +45,7 @@ enum class ToneMap { kClamp, kReinhard, kAcesFilmic };
 struct PngOptions {
   double exposure_ev = 0.0;  ///< linear values are scaled by 2^exposure before tone mapping
   ToneMap tone_map = ToneMap::kClamp;
+  int compression_level = 1;  ///< zlib level 0..9
 };
 
 /// 8-bit sRGB PNG (RGBA) after exposure and tone mapping; written atomically.

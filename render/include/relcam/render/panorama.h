@@ -28,6 +28,10 @@ using CubeFaces = std::array<Image, 6>;
 /// Faces whose texels take `fn` of their centre direction (exact procedural content).
 [[nodiscard]] CubeFaces cubeFromFunction(int face_size, const std::function<Rgba(const Vec3&)>& fn);
 
+/// Bilinear sample of cube faces at a world direction, as GL_LINEAR on level 0 does it (texel
+/// centres at (i + 0.5) / n; clamped at face edges rather than filtered across them).
+[[nodiscard]] Rgba sampleCube(const CubeFaces& faces, const Vec3& direction);
+
 /// Face size matching an equirectangular width at the equator: width / 4.
 [[nodiscard]] inline int cubeFaceSizeFor(int equirect_width) {
   return std::max(1, equirect_width / 4);
