@@ -343,14 +343,15 @@ int main(int argc, char** argv) {
       "set title 'relcam renderer: speed against error (OSMesa llvmpipe; CPU baseline: map + "
       "cv::remap)'\nplot ",
       c.width, c.height);
-  int idx = 0;
+  int idx = 0, scene_no = 0;
   for (const Scene& s : scenes()) {
+    const int pt_base = scene_no++ == 0 ? 6 : 8;  // circles for the first scene, triangles next
     for (int threads : {1, 2}) {
       script += fmt::format(
           "{}'{}' skip 1 using ((stringcolumn(1) eq '{}' && $3 == {}) ? $4 : 1/0):8:2 with "
-          "labels point pt {} offset 1,0.6 font ',8' title '{} ({} thr)'",
+          "labels point pt {} ps 1.3 offset 1,0.6 font ',8' title '{} ({} thr)'",
           idx++ ? ", " : "", (fs::path(c.out) / "render.csv").string(), s.name, threads,
-          threads == 1 ? 6 : 7, s.name, threads);
+          threads == 1 ? pt_base : pt_base + 1, s.name, threads);
     }
     script += fmt::format(
         ", '{}' skip 1 using ((stringcolumn(1) eq '{}') ? $4 : 1/0):5 with "

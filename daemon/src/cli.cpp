@@ -291,6 +291,8 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
 
   detail::RenderOptions render_opts;
   CLI::App* rnd = detail::addRenderCommand(app, render_opts);
+  detail::RenderOptions preview_opts;
+  CLI::App* prv = detail::addPreviewCommand(app, preview_opts);
   detail::FiguresOptions figures_opts;
   figures_opts.panorama = RELCAM_DEFAULT_PANORAMA;
   CLI::App* figs = detail::addFiguresCommand(app, figures_opts);
@@ -311,6 +313,7 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   }
   if (fig->parsed()) return runFigure1(fig_dir, fig_points, out, err);
   if (rnd->parsed()) return detail::runRender(render_opts, out, err);
+  if (prv->parsed()) return detail::runPreview(preview_opts, out, err);
   if (figs->parsed()) return detail::runFigures(figures_opts, out, err);
   if (auto rc = run_rig()) return *rc;
   return 2;

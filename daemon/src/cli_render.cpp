@@ -15,6 +15,7 @@
 #include "relcam/render/keyframes.h"
 #include "relcam/render/movie.h"
 #include "relcam/render/pipeline.h"
+#include "relcam/render/preview.h"
 
 namespace relcam::cli::detail {
 
@@ -139,11 +140,9 @@ render::Metadata frameMetadata(const render::FrameRenderer::Frame& f,
 
 }  // namespace
 
-CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
-  CLI::App* r = app.add_subcommand(
-      "render",
-      "Render what an observer sees of a panorama: one frame (--out FRAME.exr|.png), or a "
-      "keyframed sequence (--frames N --out DIR/ [--movie FILE.mp4]). Angles in degrees.");
+namespace {
+/// The options of the view (metric, observer, camera, filter) shared by render and preview.
+void addViewOptions(CLI::App* r, RenderOptions& o) {
   o.metric.add(*r);
   r->add_option("--panorama", o.panorama,
                 "equirectangular image (EXR, HDR, PNG, JPEG; sRGB decoded to linear), or 'grid', "
@@ -168,6 +167,16 @@ CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
   r->add_option("--threads", o.threads,
                 "gl: rasterizer threads (LP_NUM_THREADS), cpu: worker threads (default: all)")
       ->check(CLI::Range(0, 64));
+  r->add_flag("--quiet", o.quiet, "no progress lines");
+}
+}  // namespace
+
+CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
+  CLI::App* r = app.add_subcommand(
+      "render",
+      "Render what an observer sees of a panorama: one frame (--out FRAME.exr|.png), or a "
+      "keyframed sequence (--frames N --out DIR/ [--movie FILE.mp4]). Angles in degrees.");
+  addViewOptions(r, o);
   r->add_option("--exposure", o.exposure, "PNG: exposure in stops (default 0)");
   r->add_option("--tone-map", o.tone_map, "PNG: clamp (default) | reinhard | aces");
   r->add_option("--no-source", o.no_source,
@@ -185,8 +194,42 @@ CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
               "radiance), from the table's freq_ratio; see docs/colour.md");
   r->add_flag("--no-searchlight", o.no_searchlight,
               "with --doppler: shift colours but keep the bolometric radiance");
-  r->add_flag("--quiet", o.quiet, "no progress lines");
   return r;
+}
+
+CLI::App* addPreviewCommand(CLI::App& app, RenderOptions& o) {
+  CLI::App* r = app.add_subcommand(
+      "preview",
+      "The interactive preview in a window (same options as render): drag to look around, "
+      "Up/Down speed, Left/Right radius, F filter, D colour shift, S screenshot, Esc quit.");
+  addViewOptions(r, o);
+  r->add_option("--max-frames", o.frames, "stop after N frames (0: until closed)")
+      ->check(CLI::Range(0, 1000000));
+  r->add_option("--screenshot", o.out, "PNG or EXR written after the last frame and on S");
+  return r;
+}
+
+int runPreview(const RenderOptions& o, std::ostream& out, std::ostream& err) {
+  auto base = baseFrame(o);
+  if (!base) {
+    fmt::print(err, "relcam preview: {}\n", base.error().describe());
+    return 2;
+  }
+  auto pano = render::loadPanoramaSource(o.panorama);
+  if (!pano) {
+    fmt::print(err, "relcam preview: {}\n", pano.error().describe());
+    return 2;
+  }
+  render::PreviewOptions po;
+  po.max_frames = o.frames;
+  po.screenshot = o.out;
+  po.print_timing = !o.quiet;
+  if (auto ok = render::runPreview(*pano, base->frame, po); !ok) {
+    fmt::print(err, "relcam preview: {}\n", ok.error().describe());
+    return 1;
+  }
+  if (!o.out.empty()) fmt::print(out, "{}\n", o.out);
+  return 0;
 }
 
 int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {

@@ -21,5 +21,8 @@ struct RenderOptions {
 /// Adds the `render` subcommand with its options bound to `o`.
 CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o);
 int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err);
+/// `relcam preview`: the same view in a GLFW window (--max-frames, --screenshot FILE).
+CLI::App* addPreviewCommand(CLI::App& app, RenderOptions& o);
+int runPreview(const RenderOptions& o, std::ostream& out, std::ostream& err);
 
 }  // namespace relcam::cli::detail

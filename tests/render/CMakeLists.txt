@@ -10,3 +10,9 @@ relcam_add_test(relcam_view_map_test LABELS unit
 relcam_add_test(relcam_gl_quality_test LABELS integration
   SOURCES gl_quality_test.cpp LIBS relcam::render)
 target_compile_definitions(relcam_gl_quality_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The GLFW window under Xvfb (runs the relcam binary).
+relcam_add_test(relcam_preview_test LABELS integration
+  SOURCES preview_test.cpp LIBS relcam::render relcam::common)
+target_compile_definitions(relcam_preview_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(relcam_preview_test relcam)

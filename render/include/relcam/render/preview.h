@@ -1,0 +1,26 @@
+#pragma once
+// The interactive preview: the same shaders in a GLFW window. Drag with the left mouse button
+// to look around; Up/Down change the speed (v or beta), Left/Right the observer radius,
+// F cycles the filter, D toggles the colour shift, S writes a screenshot, Esc or Q quits. The
+// live frame time is in the window title and printed once a second.
+
+#include <filesystem>
+#include <functional>
+#include <string>
+
+#include "relcam/common/error.h"
+#include "relcam/render/pipeline.h"
+
+namespace relcam::render {
+
+struct PreviewOptions {
+  int max_frames = 0;                ///< stop after this many frames (0: until closed)
+  std::filesystem::path screenshot;  ///< written after the last frame (and on S)
+  bool print_timing = true;
+};
+
+/// Opens a window of the frame's camera size (needs a display: X11, or Xvfb headless).
+[[nodiscard]] Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame frame,
+                                        const PreviewOptions& options);
+
+}  // namespace relcam::render

@@ -1,0 +1,89 @@
+// The GLFW preview in a real window under Xvfb: `relcam preview` renders a few frames and takes a
+// screenshot of its back buffer; the screenshot must show the view (compared with the same frame
+// rendered headless through OSMesa: the same shaders on the same llvmpipe).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "relcam/common/process.h"
+#include "relcam/render/pipeline.h"
+
+#ifndef RELCAM_SOURCE_DIR
+#error RELCAM_SOURCE_DIR must be defined
+#endif
+
+namespace relcam::render {
+namespace {
+
+TEST(Preview, WindowUnderXvfbShowsTheView) {
+  const std::string city = std::string(RELCAM_SOURCE_DIR) + "/data/panoramas/city.exr";
+  const std::filesystem::path shot = std::filesystem::temp_directory_path() /
+                                     ("relcam_preview_" + std::to_string(getpid()) + ".png");
+  auto rc = runProgram({"xvfb-run",
+                        "-a",
+                        "-s",
+                        "-screen 0 1024x768x24",
+                        std::string(RELCAM_BINARY_DIR) + "/relcam",
+                        "preview",
+                        "--panorama",
+                        city,
+                        "--metric",
+                        "alcubierre",
+                        "--v",
+                        "2",
+                        "--size",
+                        "320x180",
+                        "--look",
+                        "30,5",
+                        "--max-frames",
+                        "3",
+                        "--screenshot",
+                        shot.string(),
+                        "--quiet"});
+  ASSERT_TRUE(rc.has_value()) << "xvfb-run is missing (Debian package xvfb)";
+  ASSERT_EQ(*rc, 0);
+  auto img = loadImage(shot);
+  ASSERT_TRUE(img.has_value()) << img.error().describe();
+  std::filesystem::remove(shot);
+  ASSERT_EQ(img->width, 320);
+  ASSERT_EQ(img->height, 180);
+  // Content: not blank, not one colour.
+  double sum = 0, sum2 = 0;
+  for (std::size_t i = 0; i < img->rgba.size(); i += 4) {
+    const double l = img->rgba[i + 1];
+    sum += l;
+    sum2 += l * l;
+  }
+  const double n = double(img->rgba.size() / 4);
+  const double sd = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
+  EXPECT_GT(sum / n, 0.05);
+  EXPECT_GT(sd, 0.05);
+  // The same frame headless.
+  auto pano = loadPanoramaSource(city);
+  ASSERT_TRUE(pano.has_value());
+  auto r = FrameRenderer::create(std::move(*pano), {});
+  ASSERT_TRUE(r.has_value()) << r.error().describe();
+  FrameRenderer::Frame f;
+  f.view.metric.kind = physics::MetricKind::kAlcubierre;
+  f.view.metric.v = 2.0;
+  f.settings.camera.width = 320;
+  f.settings.camera.height = 180;
+  f.settings.camera.yaw = degToRad(30.0);
+  f.settings.camera.pitch = degToRad(5.0);
+  auto ref = (*r)->render(f);
+  ASSERT_TRUE(ref.has_value());
+  // The screenshot went through 8-bit sRGB: compare in that space.
+  Image ref8 = *ref;
+  for (std::size_t i = 0; i < ref8.rgba.size(); ++i) {
+    if (i % 4 != 3) {
+      ref8.rgba[i] = srgbToLinear(std::round(linearToSrgb(ref8.rgba[i]) * 255.0f) / 255.0f);
+    }
+  }
+  const Quality q = compareImages(*img, ref8, 1.0);
+  EXPECT_GT(q.psnr_db, 40.0);
+  std::printf("preview screenshot vs OSMesa: PSNR %.1f dB, SSIM %.4f\n", q.psnr_db, q.ssim);
+}
+
+}  // namespace
+}  // namespace relcam::render
