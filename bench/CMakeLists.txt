@@ -6,3 +6,6 @@ add_executable(relcam_render_bench render_bench.cpp)
 target_link_libraries(relcam_render_bench PRIVATE relcam::render relcam::common opencv_core
                                                   opencv_imgproc fmt::fmt relcam_warnings)
 target_include_directories(relcam_render_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_compile_definitions(relcam_render_bench PRIVATE RELCAM_BINARY_DIR="${PROJECT_BINARY_DIR}"
+                                                       RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(relcam_render_bench relcam)

@@ -336,7 +336,22 @@ int main(int argc, char** argv) {
       !writeFileAtomic(fs::path(c.out) / "render_baseline.csv", base_csv)) {
     return 1;
   }
-  // 4. Plot: ms per frame against PSNR, per scene and thread count.
+  // 4. The movie: the warp speed ramp through the command line a user runs, frames and MP4.
+  const int movie_frames = c.fast ? 10 : 120;
+  const fs::path movie_dir = fs::path(c.out) / "movie-frames";
+  const auto tm = Clock::now();
+  auto mrc = runProgram({std::string(RELCAM_BINARY_DIR) + "/relcam", "render", "--panorama",
+                         std::string(RELCAM_SOURCE_DIR) + "/data/panoramas/city.exr", "--metric",
+                         "alcubierre", "--v", "0.8", "--keyframe", "v=0.8@0,v=5@1", "--frames",
+                         std::to_string(movie_frames), "--size",
+                         fmt::format("{}x{}", c.width, c.height), "--out", movie_dir.string() + "/",
+                         "--movie", (movie_dir / "ramp.mp4").string(), "--quiet"},
+                        true);
+  const double movie_s = msSince(tm) / 1000.0;
+  if (!mrc || *mrc != 0) std::fprintf(stderr, "movie run failed\n");
+  fs::remove_all(movie_dir);
+
+  // 5. Plot: ms per frame against PSNR, per scene and thread count.
   std::string script = fmt::format(
       "set datafile separator ','\nset key outside right\nset logscale x\nset grid\n"
       "set xlabel 'ms per {}x{} frame (median)'\nset ylabel 'PSNR against the CPU reference (dB)'\n"
@@ -363,7 +378,7 @@ int main(int argc, char** argv) {
   if (auto ok = plotPng(png, script, 1300, 700); !ok) {
     std::fprintf(stderr, "plot: %s\n", ok.error().describe().c_str());
   }
-  // 5. The report, with the targets checked against this run.
+  // 6. The report, with the targets checked against this run.
   auto row = [&](const std::string& scene, const std::string& filter, int threads) {
     std::stringstream in(csv);
     std::string line;
@@ -409,7 +424,9 @@ int main(int argc, char** argv) {
       "| bilinear <= 0.6 x map + cv::remap (warp5) | {:.2f} x ({:.1f} ms vs {:.1f} ms) | {} |\n"
       "| footprint <= 3 x bilinear (schw3, 2 threads) | {:.2f} x | {} |\n"
       "| footprint >= bilinear + 3 dB (schw3) | {:+.2f} dB | {} |\n"
-      "| first frame (context + compile + first draw) <= 0.5 s | {:.0f} ms | {} |\n",
+      "| first frame (context + compile + first draw) <= 0.5 s | {:.0f} ms | {} |\n"
+      "| {}-frame {}x{} warp-ramp movie rendered and encoded (`relcam render --frames --movie`) "
+      "<= 15 s | {:.1f} s | {} |\n",
       c.fast ? "(fast form: small sizes, not the reported figures)" : "", machine(),
       std::thread::hardware_concurrency(), c.width, c.height, c.pano_width, c.pano_width / 2,
       c.frames, c.ref_samples, c.ref_samples, c.fast ? " --fast" : "", msSince(t_start) / 1000.0,
@@ -418,7 +435,8 @@ int main(int argc, char** argv) {
       num(bil2, 3) <= 0.6 * remap_total ? "yes" : "no", num(fp_lens, 3) / num(bil_lens, 3),
       num(fp_lens, 3) <= 3 * num(bil_lens, 3) ? "yes" : "no", num(fp_lens, 7) - num(bil_lens, 7),
       num(fp_lens, 7) >= num(bil_lens, 7) + 3 ? "yes" : "no", first_frame,
-      first_frame <= 500 ? "yes" : "no");
+      first_frame <= 500 ? "yes" : "no", movie_frames, c.width, c.height, movie_s,
+      movie_s <= 15.0 ? "yes" : "no");
   if (!writeFileAtomic(fs::path(c.out) / "RENDER.md", rep)) return 1;
   for (const Scene& s : scenes()) fs::remove(refPath(c, s));
   std::printf("%s", rep.c_str());

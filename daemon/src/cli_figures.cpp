@@ -26,18 +26,8 @@ struct Shot {
   double look_yaw_deg;
 };
 
-MetricParams sr(double beta) {
-  MetricParams p;
-  p.kind = MetricKind::kMinkowski;
-  p.beta = beta;
-  return p;
-}
-MetricParams warp(double v) {
-  MetricParams p;
-  p.kind = MetricKind::kAlcubierre;
-  p.v = v;
-  return p;
-}
+MetricParams sr(double beta) { return MetricParams::minkowski(beta); }
+MetricParams warp(double v) { return MetricParams::alcubierre(v); }
 
 std::vector<std::pair<std::string, std::vector<Shot>>> paperFigures() {
   return {{"At rest (for comparison)",

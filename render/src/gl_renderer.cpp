@@ -156,6 +156,15 @@ struct GlRenderer::Impl {
 
 namespace {
 
+/// The info log of a shader or program (glGetShaderInfoLog or glGetProgramInfoLog).
+template <class Getter>
+std::string infoLog(GLuint object, Getter get) {
+  char log[4096];
+  GLsizei n = 0;
+  get(object, sizeof log, &n, log);
+  return std::string(log, std::size_t(std::max<GLsizei>(n, 0)));
+}
+
 Expected<GLuint> compile(GLenum type, std::string_view src) {
   GLuint s = glCreateShader(type);
   const char* text = src.data();
@@ -165,12 +174,9 @@ Expected<GLuint> compile(GLenum type, std::string_view src) {
   GLint ok = 0;
   glGetShaderiv(s, GL_COMPILE_STATUS, &ok);
   if (!ok) {
-    char log[4096];
-    GLsizei n = 0;
-    glGetShaderInfoLog(s, sizeof log, &n, log);
+    const std::string log = infoLog(s, glGetShaderInfoLog);
     glDeleteShader(s);
-    return fail(ErrorCode::kUnsupported, fmt::format("shader compilation failed: {}",
-                                                     std::string_view(log, std::size_t(n))));
+    return fail(ErrorCode::kUnsupported, "shader compilation failed: " + log);
   }
   return s;
 }
@@ -209,12 +215,9 @@ Expected<GLuint> GlRenderer::Impl::variant(int projection, bool boost, bool clos
   GLint ok = 0;
   glGetProgramiv(prog, GL_LINK_STATUS, &ok);
   if (!ok) {
-    char log[4096];
-    GLsizei n = 0;
-    glGetProgramInfoLog(prog, sizeof log, &n, log);
+    const std::string log = infoLog(prog, glGetProgramInfoLog);
     glDeleteProgram(prog);
-    return fail(ErrorCode::kUnsupported,
-                fmt::format("shader link failed: {}", std::string_view(log, std::size_t(n))));
+    return fail(ErrorCode::kUnsupported, "shader link failed: " + log);
   }
   programs.emplace(defines, prog);
   return prog;

@@ -111,31 +111,10 @@ FrameRenderer::Frame frame(MetricParams p, double look_yaw_deg, double fov_deg =
   return f;
 }
 
-MetricParams minkowski(double beta) {
-  MetricParams p;
-  p.kind = MetricKind::kMinkowski;
-  p.beta = beta;
-  return p;
-}
-MetricParams warp(double v) {
-  MetricParams p;
-  p.kind = MetricKind::kAlcubierre;
-  p.v = v;
-  return p;
-}
-MetricParams schwarzschild(double r) {
-  MetricParams p;
-  p.kind = MetricKind::kSchwarzschild;
-  p.r_obs = r;
-  return p;
-}
-MetricParams kerr(double a, double r) {
-  MetricParams p;
-  p.kind = MetricKind::kKerr;
-  p.a = a;
-  p.r_obs = r;
-  return p;
-}
+MetricParams minkowski(double beta) { return MetricParams::minkowski(beta); }
+MetricParams warp(double v) { return MetricParams::alcubierre(v); }
+MetricParams schwarzschild(double r) { return MetricParams::schwarzschild(r); }
+MetricParams kerr(double a, double r) { return MetricParams::kerr(a, r); }
 
 void expectGeometry(const FrameRenderer::Frame& f, double max_px) {
   const GeometryStats st = measure(f);

@@ -92,25 +92,13 @@ struct Case {
   MetricParams p;
 };
 
-MetricParams params(MetricKind k, double x, double y = 0.0) {
-  MetricParams p;
-  p.kind = k;
-  if (k == MetricKind::kSchwarzschild) p.r_obs = x;
-  if (k == MetricKind::kKerr) {
-    p.a = x;
-    p.r_obs = y;
-  }
-  if (k == MetricKind::kAlcubierre) p.v = x;
-  return p;
-}
-
 TEST(GpuTable, MirrorMatchesTheTableWithinBudget) {
-  const Case cases[] = {{"schwarzschild r=3", params(MetricKind::kSchwarzschild, 3.0)},
-                        {"schwarzschild r=2.001", params(MetricKind::kSchwarzschild, 2.001)},
-                        {"kerr a=0.998 r=3", params(MetricKind::kKerr, 0.998, 3.0)},
-                        {"warp v=0.8", params(MetricKind::kAlcubierre, 0.8)},
-                        {"warp v=1.2", params(MetricKind::kAlcubierre, 1.2)},
-                        {"warp v=5", params(MetricKind::kAlcubierre, 5.0)}};
+  const Case cases[] = {{"schwarzschild r=3", MetricParams::schwarzschild(3.0)},
+                        {"schwarzschild r=2.001", MetricParams::schwarzschild(2.001)},
+                        {"kerr a=0.998 r=3", MetricParams::kerr(0.998, 3.0)},
+                        {"warp v=0.8", MetricParams::alcubierre(0.8)},
+                        {"warp v=1.2", MetricParams::alcubierre(1.2)},
+                        {"warp v=5", MetricParams::alcubierre(5.0)}};
   const double budget = 2e-5;
   for (const Case& c : cases) {
     physics::LutBuildOptions bo;

@@ -26,6 +26,34 @@ struct MetricParams {
   double sigma = 8.0;   ///< Alcubierre: wall sharpness, 1/length
   double radius = 1.0;  ///< Alcubierre: bubble radius R, length
 
+  [[nodiscard]] static MetricParams minkowski(double beta) {
+    MetricParams p;
+    p.kind = MetricKind::kMinkowski;
+    p.beta = beta;
+    return p;
+  }
+  [[nodiscard]] static MetricParams schwarzschild(double r_obs) {
+    MetricParams p;
+    p.kind = MetricKind::kSchwarzschild;
+    p.r_obs = r_obs;
+    return p;
+  }
+  [[nodiscard]] static MetricParams kerr(double a, double r_obs) {
+    MetricParams p;
+    p.kind = MetricKind::kKerr;
+    p.a = a;
+    p.r_obs = r_obs;
+    return p;
+  }
+  [[nodiscard]] static MetricParams alcubierre(double v, double sigma = 8.0, double radius = 1.0) {
+    MetricParams p;
+    p.kind = MetricKind::kAlcubierre;
+    p.v = v;
+    p.sigma = sigma;
+    p.radius = radius;
+    return p;
+  }
+
   /// Checks the domain of every parameter of this kind; the message names the option.
   [[nodiscard]] Expected<void> validate() const;
   /// Short canonical description, e.g. "schwarzschild r_obs=10"; %.17g for each number.
