@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <future>
 #include <map>
+#include <optional>
 #include <ostream>
 #include <sstream>
 #include <vector>
@@ -322,7 +323,18 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
     fmt::print(err, "relcam render: cannot create {}: {}\n", dir.string(), ec.message());
     return 1;
   }
-  // Frame k+1 renders while frame k is encoded and written (two cores: about 2x).
+  // Frame k+1 renders while frame k is encoded and written (two cores: about 2x); the movie is
+  // encoded by ffmpeg alongside, from raw frames on a pipe.
+  std::optional<render::MovieStream> movie;
+  if (!o.movie.empty()) {
+    auto m = render::MovieStream::open(o.movie, base->frame.settings.camera.width,
+                                       base->frame.settings.camera.height, o.fps);
+    if (!m) {
+      fmt::print(err, "relcam render: {}\n", m.error().describe());
+      return 1;
+    }
+    movie.emplace(std::move(*m));
+  }
   std::future<Expected<void>> pending;
   auto finishPending = [&]() -> bool {
     if (!pending.valid()) return true;
@@ -351,8 +363,10 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
     }
     if (!finishPending()) return 1;
     const fs::path path = dir / fmt::format("frame_{:05d}.png", k);
-    pending = std::async(std::launch::async, [path, png, frame = std::move(*img)] {
-      return render::writePng(path, frame, png);
+    render::MovieStream* stream = movie ? &*movie : nullptr;
+    pending = std::async(std::launch::async, [path, png, stream, frame = std::move(*img)] {
+      if (auto ok = render::writePng(path, frame, png); !ok) return ok;
+      return stream ? stream->write(frame, png) : Expected<void>{};
     });
     if (!o.quiet) {
       fmt::print(
@@ -362,9 +376,8 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
     }
   }
   if (!finishPending()) return 1;
-  if (!o.movie.empty()) {
-    auto ok = render::encodeMovie(dir / "frame_%05d.png", o.fps, o.movie);
-    if (!ok) {
+  if (movie) {
+    if (auto ok = movie->finish(); !ok) {
       fmt::print(err, "relcam render: {}\n", ok.error().describe());
       return 1;
     }

@@ -134,9 +134,7 @@ Expected<void> writeExr(const std::filesystem::path& path, const Image& image,
   return writeWithOiio(path, "exr", spec, image.rgba.data(), OIIO::TypeDesc::FLOAT);
 }
 
-Expected<void> writePng(const std::filesystem::path& path, const Image& image,
-                        const PngOptions& options) {
-  if (image.empty()) return fail(ErrorCode::kInvalidArgument, "writePng: empty image");
+std::vector<unsigned char> toSrgb8(const Image& image, const PngOptions& options, int channels) {
   const float scale = float(std::exp2(options.exposure_ev));
   // sRGB encoding through a table over [0, 1] in steps of 2^-16 instead of a pow() per
   // channel (the finest code interval, at the dark end, is 3e-4 wide: only values within
@@ -148,15 +146,12 @@ Expected<void> writePng(const std::filesystem::path& path, const Image& image,
     }
     return t;
   }();
-  // Alpha is written only where some pixel is not fully covered.
-  bool opaque = true;
-  for (std::size_t i = 3; i < image.rgba.size() && opaque; i += 4) opaque = image.rgba[i] >= 1.0f;
-  const int nch = opaque ? 3 : 4;
   const std::size_t n = std::size_t(image.width) * std::size_t(image.height);
-  std::vector<unsigned char> bytes(n * std::size_t(nch));
+  const auto nch = std::size_t(channels);
+  std::vector<unsigned char> bytes(n * nch);
   for (std::size_t p = 0; p < n; ++p) {
     const float* src = &image.rgba[p * 4];
-    unsigned char* dst = &bytes[p * std::size_t(nch)];
+    unsigned char* dst = &bytes[p * nch];
     for (int c = 0; c < 3; ++c) {
       float v = src[c];
       if (!std::isfinite(v)) v = 0.0f;
@@ -168,6 +163,17 @@ Expected<void> writePng(const std::filesystem::path& path, const Image& image,
       dst[3] = static_cast<unsigned char>(std::lround(a * 255.0f));
     }
   }
+  return bytes;
+}
+
+Expected<void> writePng(const std::filesystem::path& path, const Image& image,
+                        const PngOptions& options) {
+  if (image.empty()) return fail(ErrorCode::kInvalidArgument, "writePng: empty image");
+  // Alpha is written only where some pixel is not fully covered.
+  bool opaque = true;
+  for (std::size_t i = 3; i < image.rgba.size() && opaque; i += 4) opaque = image.rgba[i] >= 1.0f;
+  const int nch = opaque ? 3 : 4;
+  const std::vector<unsigned char> bytes = toSrgb8(image, options, nch);
   OIIO::ImageSpec spec(image.width, image.height, nch, OIIO::TypeDesc::UINT8);
   spec.attribute("oiio:ColorSpace", "sRGB");
   // zlib level 1 and the Sub filter only: several times faster than the defaults for 10-20 %

@@ -16,3 +16,6 @@ relcam_add_test(relcam_preview_test LABELS integration
   SOURCES preview_test.cpp LIBS relcam::render relcam::common)
 target_compile_definitions(relcam_preview_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(relcam_preview_test relcam)
+
+relcam_add_test(relcam_movie_test LABELS unit
+  SOURCES movie_test.cpp LIBS relcam::render relcam::common)

@@ -48,7 +48,12 @@ struct PngOptions {
   int compression_level = 1;  ///< zlib level 0..9
 };
 
-/// 8-bit sRGB PNG (RGBA) after exposure and tone mapping; written atomically.
+/// 8-bit sRGB after exposure and tone mapping, `channels` 3 (RGB) or 4 (RGBA), row 0 first.
+[[nodiscard]] std::vector<unsigned char> toSrgb8(const Image& image, const PngOptions& options,
+                                                 int channels);
+
+/// 8-bit sRGB PNG (RGB, or RGBA where coverage < 1) after exposure and tone mapping; written
+/// atomically.
 [[nodiscard]] Expected<void> writePng(const std::filesystem::path& path, const Image& image,
                                       const PngOptions& options = {});
 
