@@ -168,6 +168,13 @@ void addViewOptions(CLI::App* r, RenderOptions& o) {
   r->add_option("--threads", o.threads,
                 "gl: rasterizer threads (LP_NUM_THREADS), cpu: worker threads (default: all)")
       ->check(CLI::Range(0, 64));
+  r->add_flag("--doppler", o.doppler,
+              "Doppler and gravitational colour shift with the searchlight effect (ratio^4 "
+              "radiance), from the table's freq_ratio; see docs/colour.md");
+  r->add_flag("--no-searchlight", o.no_searchlight,
+              "with --doppler: shift colours but keep the bolometric radiance");
+  r->add_option("--no-source", o.no_source,
+                "R,G,B[,A]: colour of captured or trapped rays (default 0,0,0)");
   r->add_flag("--quiet", o.quiet, "no progress lines");
 }
 }  // namespace
@@ -180,8 +187,6 @@ CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
   addViewOptions(r, o);
   r->add_option("--exposure", o.exposure, "PNG: exposure in stops (default 0)");
   r->add_option("--tone-map", o.tone_map, "PNG: clamp (default) | reinhard | aces");
-  r->add_option("--no-source", o.no_source,
-                "R,G,B[,A]: colour of captured or trapped rays (default 0,0,0)");
   r->add_option("--frames", o.frames, "sequence length (0: one frame)")
       ->check(CLI::Range(0, 100000));
   r->add_option("--keyframe", o.keyframe,
@@ -190,11 +195,6 @@ CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
   r->add_option("--fps", o.fps, "movie frame rate (default 30)")->check(CLI::Range(1.0, 240.0));
   r->add_option("--movie", o.movie, "sequence: also encode an H.264 MP4 (ffmpeg)");
   r->add_option("--out", o.out, "FRAME.exr or FRAME.png, or DIR/ for a sequence")->required();
-  r->add_flag("--doppler", o.doppler,
-              "Doppler and gravitational colour shift with the searchlight effect (ratio^4 "
-              "radiance), from the table's freq_ratio; see docs/colour.md");
-  r->add_flag("--no-searchlight", o.no_searchlight,
-              "with --doppler: shift colours but keep the bolometric radiance");
   return r;
 }
 

@@ -2,6 +2,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <sstream>
@@ -121,6 +122,53 @@ TEST(Cli, LutBuildAndInfo) {
   EXPECT_THAT(c.err, HasSubstr(corrupt_path));
   std::filesystem::remove(path);
   std::filesystem::remove(corrupt_path);
+}
+
+}  // namespace
+}  // namespace relcam::cli
+
+namespace relcam::cli {
+namespace {
+
+TEST(CliRender, BadRequestsAreUsageErrorsThatNameTheOption) {
+  const std::vector<std::string> base = {"render",     "--panorama", "grid:256", "--metric",
+                                         "alcubierre", "--v",        "2"};
+  struct Bad {
+    std::vector<std::string> extra;
+    const char* says;
+  } bads[] = {{{"--size", "12x", "--out", "x.png"}, "--size"},
+              {{"--filter", "blurry", "--out", "x.png"}, "unknown filter"},
+              {{"--out", "x.tiff"}, ".exr or .png"},
+              {{"--keyframe", "v=1@0", "--out", "x.png"}, "--frames"},
+              {{"--frames", "3", "--keyframe", "v=1@7", "--out", "d/"}, "outside [0, 1]"},
+              {{"--boost", "1.5,0,0", "--out", "x.png"}, "--boost"},
+              {{"--camera", "orthographic", "--out", "x.png"}, "unknown camera"}};
+  for (const Bad& b : bads) {
+    std::vector<std::string> args = base;
+    args.insert(args.end(), b.extra.begin(), b.extra.end());
+    const auto r = run(args);
+    EXPECT_EQ(r.rc, 2) << b.says;
+    EXPECT_THAT(r.err, HasSubstr(b.says));
+  }
+  const auto missing = run({"render", "--panorama", "/nonexistent.exr", "--metric", "minkowski",
+                            "--beta", "0.5", "--out", "x.png"});
+  EXPECT_EQ(missing.rc, 2);
+  EXPECT_THAT(missing.err, HasSubstr("/nonexistent.exr"));
+}
+
+TEST(CliRender, WritesAFrameWithItsMetadata) {
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("relcam_cli_render_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string exr = (dir / "f.exr").string();
+  const auto r =
+      run({"render", "--panorama", "grid:512", "--metric", "schwarzschild", "--r-obs", "6",
+           "--size", "96x54", "--look", "180,0", "--filter", "footprint", "--out", exr, "--quiet"});
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("f.exr"));
+  ASSERT_TRUE(std::filesystem::exists(exr));
+  EXPECT_GT(std::filesystem::file_size(exr), 1000u);
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace
