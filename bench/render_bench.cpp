@@ -340,13 +340,13 @@ int main(int argc, char** argv) {
   const int movie_frames = c.fast ? 10 : 120;
   const fs::path movie_dir = fs::path(c.out) / "movie-frames";
   const auto tm = Clock::now();
-  auto mrc = runProgram({std::string(RELCAM_BINARY_DIR) + "/relcam", "render", "--panorama",
-                         std::string(RELCAM_SOURCE_DIR) + "/data/panoramas/city.exr", "--metric",
-                         "alcubierre", "--v", "0.8", "--keyframe", "v=0.8@0,v=5@1", "--frames",
-                         std::to_string(movie_frames), "--size",
-                         fmt::format("{}x{}", c.width, c.height), "--out", movie_dir.string() + "/",
-                         "--movie", (movie_dir / "ramp.mp4").string(), "--quiet"},
-                        true);
+  auto mrc = runProgram(
+      {std::string(RELCAM_BINARY_DIR) + "/relcam", "render", "--panorama",
+       std::string(RELCAM_SOURCE_DIR) + "/data/panoramas/city.exr", "--metric", "alcubierre", "--v",
+       "0.8", "--keyframe", "v=0.8@0,v=5@1", "--frames", std::to_string(movie_frames), "--size",
+       fmt::format("{}x{}", c.width, c.height), "--out", movie_dir.string() + "/", "--movie",
+       (movie_dir / "ramp.mp4").string(), "--quiet"},
+      true);
   const double movie_s = msSince(tm) / 1000.0;
   if (!mrc || *mrc != 0) std::fprintf(stderr, "movie run failed\n");
   fs::remove_all(movie_dir);
