@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 
 #include "relcam/common/process.h"
@@ -20,6 +21,12 @@ TEST(Preview, WindowUnderXvfbShowsTheView) {
   const std::string city = std::string(RELCAM_SOURCE_DIR) + "/data/panoramas/city.exr";
   const std::filesystem::path shot = std::filesystem::temp_directory_path() /
                                      ("relcam_preview_" + std::to_string(getpid()) + ".png");
+  // Under AddressSanitizer the child reports what GLFW's dlclose'd X11/GLX drivers keep (112
+  // bytes in two callocs with no relcam frame): leak checking stays on for this process and
+  // every in-process test; the window's child process only checks errors.
+  if (const char* asan = std::getenv("ASAN_OPTIONS")) {
+    setenv("ASAN_OPTIONS", (std::string(asan) + ":detect_leaks=0").c_str(), 1);
+  }
   auto rc = runProgram({"xvfb-run",
                         "-a",
                         "-s",
