@@ -32,9 +32,11 @@ add_library(relcam_render
   src/pipeline.cpp
   src/keyframes.cpp
   src/movie.cpp
+  src/visibility.cpp
 )
 add_library(relcam::render ALIAS relcam_render)
 target_include_directories(relcam_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relcam_render
   PUBLIC relcam::physics relcam::common Eigen3::Eigen
-  PRIVATE relcam::spectral relcam_glad PkgConfig::OSMESA glfw OpenImageIO::OpenImageIO fmt::fmt relcam_warnings)
+  PRIVATE relcam::spectral relcam_glad PkgConfig::OSMESA glfw OpenImageIO::OpenImageIO fmt::fmt relcam_warnings
+          PkgConfig::XXHASH)

@@ -18,6 +18,8 @@ add_library(relcam_rig
   src/v4l2_io.cpp
   src/fake_v4l2.cpp
   src/v4l2_camera.cpp
+  src/kinematics.cpp
+  src/sim_scene.cpp
 )
 add_library(relcam::rig ALIAS relcam_rig)
 target_include_directories(relcam_rig PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

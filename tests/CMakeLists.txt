@@ -13,7 +13,7 @@ function(relcam_add_test name)
 endfunction()
 
 relcam_add_test(relcam_common_test LABELS unit
-  SOURCES unit/common/atomic_file_test.cpp LIBS relcam::common)
+  SOURCES unit/common/atomic_file_test.cpp unit/common/sphere_mask_test.cpp LIBS relcam::common)
 
 relcam_add_test(relcam_physics_test LABELS unit
   SOURCES unit/physics/integrator_test.cpp unit/physics/metric_test.cpp
@@ -39,3 +39,4 @@ set_tests_properties(sweep.full PROPERTIES LABELS "accuracy;slow" ENVIRONMENT
 
 add_subdirectory(render)
 add_subdirectory(rig)
+add_subdirectory(daemon)

@@ -14,6 +14,8 @@
 #include <vector>
 
 #include "cli_figures.h"
+#include "cli_jobs.h"
+#include "cli_plan.h"
 #include "cli_render.h"
 #include "cli_rig.h"
 #include "metric_options.h"
@@ -297,6 +299,9 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   figures_opts.panorama = RELCAM_DEFAULT_PANORAMA;
   CLI::App* figs = detail::addFiguresCommand(app, figures_opts);
   auto run_rig = addRigCommands(app, out, err);
+  detail::PlanOptions plan_opts;
+  CLI::App* pln = detail::addPlanCommand(app, plan_opts);
+  auto run_jobs = addJobCommands(app, out, err);
 
   try {
     app.parse(argc, argv);
@@ -316,6 +321,8 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   if (prv->parsed()) return detail::runPreview(preview_opts, out, err);
   if (figs->parsed()) return detail::runFigures(figures_opts, out, err);
   if (auto rc = run_rig()) return *rc;
+  if (pln->parsed()) return detail::runPlan(plan_opts, out, err);
+  if (auto rc = run_jobs()) return *rc;
   return 2;
 }
 

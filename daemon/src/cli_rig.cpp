@@ -89,8 +89,15 @@ int runRig(const RigCliOptions& o, std::ostream& out, std::ostream& err) {
       fmt::print(err, "relcam rig status: {}\n", s.error().describe());
       return 1;
     }
-    fmt::print(out, "rig {} (mount driver {}): connected, {}\n", cfg->name, m.driver(),
-               describePose(s->position));
+    if (s->position_known) {
+      fmt::print(out, "rig {} (mount driver {}): connected, {}\n", cfg->name, m.driver(),
+                 describePose(s->position));
+    } else {
+      fmt::print(out,
+                 "rig {} (mount driver {}): connected, no position yet (no target since the "
+                 "controller powered up; move, home or park first)\n",
+                 cfg->name, m.driver());
+    }
     fmt::print(out, "latched errors: {}\n", s->latched_errors.empty() ? "none" : s->latched_errors);
     return 0;
   }
@@ -198,6 +205,12 @@ int runCapture(const RigCliOptions& o, std::ostream& out, std::ostream& err) {
                o.out_dir);
     return exitCode(s.error());
   }
+  // The simulated scene camera: ground truth for calibration tests, next to capture.json.
+  if (auto g = r->writeGroundTruth(o.out_dir); !g) {
+    fmt::print(err, "relcam capture: ground truth: {}\n", g.error().describe());
+    return 1;
+  }
+  if (r->scene) fmt::print(out, "ground truth: {}/{}\n", o.out_dir, rig::kGroundTruthJson);
   const double n = static_cast<double>(std::max<std::size_t>(1, s->total));
   auto ms = [n](auto d) { return std::chrono::duration<double, std::milli>(d).count() / n; };
   fmt::print(out,

@@ -130,7 +130,11 @@ Expected<void> writeExr(const std::filesystem::path& path, const Image& image,
                        half ? OIIO::TypeDesc::HALF : OIIO::TypeDesc::FLOAT);
   spec.attribute("compression", "zip");
   spec.attribute("oiio:ColorSpace", "Linear");
-  for (const auto& [k, v] : metadata) spec.attribute("relcam:" + k, v);
+  for (const auto& [k, v] : metadata) {
+    // "DateTime" is the standard attribute (OpenEXR writes the time of writing when it is
+    // absent, which makes two renders of one frame differ); everything else is ours.
+    spec.attribute(k == "DateTime" ? k : "relcam:" + k, v);
+  }
   return writeWithOiio(path, "exr", spec, image.rgba.data(), OIIO::TypeDesc::FLOAT);
 }
 

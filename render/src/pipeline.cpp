@@ -1,9 +1,11 @@
 #include "relcam/render/pipeline.h"
 
 #include <fmt/format.h>
+#include <xxhash.h>
 
 #include <charconv>
 #include <chrono>
+#include <optional>
 
 #include "relcam/spectral/spectral.h"
 
@@ -70,8 +72,21 @@ double cameraBudgetRad(const OutputCamera& camera, double budget_px) {
   return physics::pixelBudgetToRadians(budget_px, fov, camera.width);
 }
 
+std::string tableCacheName(const physics::MetricParams& params, physics::MapMethod method,
+                           double budget_rad) {
+  const std::string key = fmt::format("{}|{}|{:.17g}|lut-v1", params.describe(),
+                                      physics::mapMethodName(method), budget_rad);
+  return fmt::format("{:016x}.lut", XXH3_64bits(key.data(), key.size()));
+}
+
 Expected<GpuTable> makeGpuTable(const physics::MetricParams& params, physics::MapMethod method,
                                 double budget_rad, TableReport* report) {
+  return makeGpuTable(params, method, budget_rad, std::filesystem::path(), report);
+}
+
+Expected<GpuTable> makeGpuTable(const physics::MetricParams& params, physics::MapMethod method,
+                                double budget_rad, const std::filesystem::path& cache_dir,
+                                TableReport* report) {
   TableReport rep;
   if (params.kind == physics::MetricKind::kMinkowski) {
     rep.method = "closed-form (shader)";
@@ -81,11 +96,35 @@ Expected<GpuTable> makeGpuTable(const physics::MetricParams& params, physics::Ma
   auto t0 = Clock::now();
   physics::LutBuildOptions bo;
   bo.budget_rad = budget_rad / 2.0;
-  const double tol = physics::toleranceForBudget(bo.budget_rad);
-  auto map = physics::makeAberrationMap(params, method, tol);
-  if (!map) return std::unexpected(map.error());
-  auto table = physics::AberrationTable::build(**map, bo);
-  if (!table) return std::unexpected(table.error());
+  std::optional<physics::AberrationTable> table;
+  const std::filesystem::path cache_file =
+      cache_dir.empty() ? std::filesystem::path()
+                        : cache_dir / tableCacheName(params, method, budget_rad);
+  if (!cache_file.empty()) {
+    std::error_code ec;
+    if (std::filesystem::exists(cache_file, ec)) {
+      auto loaded = physics::AberrationTable::load(cache_file);
+      // A file that fails its own checks (torn, corrupt, another version) is rebuilt.
+      if (loaded && loaded->info().params.describe() == params.describe() &&
+          loaded->info().options.budget_rad == bo.budget_rad) {
+        table.emplace(std::move(*loaded));
+        rep.cached = true;
+      }
+    }
+  }
+  if (!table) {
+    const double tol = physics::toleranceForBudget(bo.budget_rad);
+    auto map = physics::makeAberrationMap(params, method, tol);
+    if (!map) return std::unexpected(map.error());
+    auto built = physics::AberrationTable::build(**map, bo);
+    if (!built) return std::unexpected(built.error());
+    table.emplace(std::move(*built));
+    if (!cache_file.empty()) {
+      std::error_code ec;
+      std::filesystem::create_directories(cache_dir, ec);
+      if (auto ok = table->save(cache_file); !ok) return std::unexpected(ok.error());
+    }
+  }
   rep.table_ms = msSince(t0);
   rep.method = table->info().method;
   rep.table_error_rad = table->info().max_error_rad;
@@ -186,7 +225,8 @@ Expected<Image> FrameRenderer::render(const Frame& f, FrameReport* report) {
     const std::string key = fmt::format("{}|{}|{:.6g}", f.view.metric.describe(),
                                         physics::mapMethodName(f.method), budget);
     if (key != cached_key_) {
-      auto table = makeGpuTable(f.view.metric, f.method, budget, &cached_report_);
+      auto table =
+          makeGpuTable(f.view.metric, f.method, budget, options_.table_cache_dir, &cached_report_);
       if (!table) return std::unexpected(table.error());
       cached_table_ = std::move(*table);
       cached_key_ = key;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <numbers>
 
 #include "relcam/common/sphere.h"
 
@@ -77,6 +78,8 @@ Expected<void> validate(const PlanRequest& r) {
   for (double d : r.dolly_stops_mm) {
     if (!std::isfinite(d)) return bad("dolly stop is not a number");
   }
+  if (r.mask && r.region) return bad("a plan covers a region or a mask, not both");
+  if (r.mask && r.mask->width() == 0) return bad("the plan's mask is empty (0 x 0)");
   return {};
 }
 
@@ -171,6 +174,46 @@ std::vector<std::pair<double, int>> serpentine(const std::vector<Row>& rows,
   return order;
 }
 
+/// Whether the effective frame (half-fields h2, v2 in radians) looking at (yaw, pitch) comes
+/// within reach of a set cell of `mask`. A point within rho of a point of the frame has its
+/// azimuth (atan2(y, x) in the camera frame) within rho / cos(v2 + rho) of the frame's and its
+/// elevation (atan2(z, x)) within rho / cos(h2 + rho): so a cell (circumradius rho) that meets
+/// the frame has its centre inside the frame widened by those amounts.
+bool frameReachesMask(double yaw_deg, double pitch_deg, double h2, double v2,
+                      const SphereMask& mask) {
+  const Eigen::Matrix3d to_cam =
+      cameraToWorld(degToRad(yaw_deg), degToRad(pitch_deg), 0.0).transpose();
+  constexpr double kNearRight = std::numbers::pi / 2 - 1e-6;
+  for (int j = 0; j < mask.height(); ++j) {
+    const double rho = mask.cellRadius(j);
+    const double hw = h2 + rho / std::cos(std::min(v2 + rho, kNearRight));
+    const double vw = v2 + rho / std::cos(std::min(h2 + rho, kNearRight));
+    const bool wide = hw >= kNearRight || vw >= kNearRight;
+    const double th = std::tan(std::min(hw, kNearRight)), tv = std::tan(std::min(vw, kNearRight));
+    for (int i = 0; i < mask.width(); ++i) {
+      if (!mask.cell(i, j)) continue;
+      if (wide) return true;  // a frame this wide is not worth the bound: keep the shot
+      const Eigen::Vector3d d = to_cam * mask.cellCentre(i, j);
+      if (d.x() > 0.0 && std::abs(d.y()) <= th * d.x() && std::abs(d.z()) <= tv * d.x()) {
+        return true;
+      }
+    }
+  }
+  return false;
+}
+
+/// The mask reduced to at most kMaskPlanWidth cells around (OR of blocks: it still contains
+/// every masked direction).
+SphereMask planningMask(const SphereMask& m) {
+  constexpr int kMaskPlanWidth = 720;
+  for (int f = 1; f <= m.height(); ++f) {
+    if (m.height() % f != 0 || m.width() / f > kMaskPlanWidth) continue;
+    if (auto c = m.coarsened(f)) return std::move(*c);
+    break;
+  }
+  return m;
+}
+
 }  // namespace
 
 bool frameContains(double yaw_deg, double pitch_deg, double hfov_deg, double vfov_deg,
@@ -192,11 +235,29 @@ Expected<CapturePlan> CapturePlan::make(const PlanRequest& request) {
   const double v = request.vfov_deg * (1.0 - request.overlap);
   const std::vector<Row> rows = bestRows(request.region, h, v);
   std::vector<double> pitches;
-  const auto order = serpentine(rows, pitches);
+  auto order = serpentine(rows, pitches);
+  const std::size_t grid_shots = order.size();
+  if (request.mask && !request.mask->all()) {
+    // The full-sphere grid covers every direction with its effective frames, so the shots that
+    // reach a masked cell cover every masked direction; the serpentine order is kept.
+    const SphereMask coarse = planningMask(*request.mask);
+    std::vector<std::pair<double, int>> kept;
+    std::vector<double> kept_pitches;
+    for (std::size_t i = 0; i < order.size(); ++i) {
+      if (frameReachesMask(order[i].first, pitches[i], degToRad(h / 2), degToRad(v / 2), coarse)) {
+        kept.push_back(order[i]);
+        kept_pitches.push_back(pitches[i]);
+      }
+    }
+    order = std::move(kept);
+    pitches = std::move(kept_pitches);
+  }
 
   CapturePlan plan;
   plan.request_ = request;
   const std::size_t stops = std::max<std::size_t>(1, request.dolly_stops_mm.size());
+  plan.full_sphere_shots_ =
+      (request.region ? shotCount(bestRows(std::nullopt, h, v)) : grid_shots) * stops;
   for (std::size_t s = 0; s < stops; ++s) {
     for (std::size_t k = 0; k < order.size(); ++k) {
       const std::size_t i = (s % 2 == 0) ? k : order.size() - 1 - k;
@@ -260,6 +321,9 @@ nlohmann::json CapturePlan::toJson() const {
                    {"yaw_max_deg", g.yaw_max_deg},
                    {"pitch_min_deg", g.pitch_min_deg},
                    {"pitch_max_deg", g.pitch_max_deg}};
+  } else if (request_.mask) {
+    j["kind"] = "mask";
+    j["mask"] = request_.mask->toJson();
   } else {
     j["kind"] = "full";
   }
@@ -289,8 +353,13 @@ Expected<CapturePlan> CapturePlan::fromJson(const nlohmann::json& j) {
       const auto& g = j.at("region");
       r.region = Region{g.at("yaw_min_deg").get<double>(), g.at("yaw_max_deg").get<double>(),
                         g.at("pitch_min_deg").get<double>(), g.at("pitch_max_deg").get<double>()};
+    } else if (kind == "mask") {
+      auto m = SphereMask::fromJson(j.at("mask"));
+      if (!m) return std::unexpected(m.error());
+      r.mask = std::move(*m);
     } else if (kind != "full") {
-      return fail(ErrorCode::kCorrupt, fmt::format("plan kind '{}' is not full or region", kind));
+      return fail(ErrorCode::kCorrupt,
+                  fmt::format("plan kind '{}' is not full, region or mask", kind));
     }
     r.dolly_stops_mm = j.at("dolly_stops_mm").get<std::vector<double>>();
     auto plan = make(r);
@@ -303,6 +372,24 @@ Expected<CapturePlan> CapturePlan::fromJson(const nlohmann::json& j) {
   } catch (const nlohmann::json::exception& e) {
     return fail(ErrorCode::kCorrupt, fmt::format("plan: {}", e.what()));
   }
+}
+
+double estimateCaptureSeconds(const CapturePlan& plan, const CaptureTimeModel& m) {
+  double t = 0.0;
+  const auto& shots = plan.shots();
+  for (std::size_t i = 0; i < shots.size(); ++i) {
+    if (i > 0) {
+      const PlannedShot &a = shots[i - 1], &b = shots[i];
+      double move = std::max(std::abs(b.yaw_deg - a.yaw_deg) / m.pan_deg_per_s,
+                             std::abs(b.pitch_deg - a.pitch_deg) / m.tilt_deg_per_s);
+      if (a.dolly_mm && b.dolly_mm) {
+        move = std::max(move, std::abs(*b.dolly_mm - *a.dolly_mm) / m.dolly_mm_per_s);
+      }
+      t += move;
+    }
+    t += m.settle_s + m.shot_s;
+  }
+  return t;
 }
 
 Expected<std::vector<double>> dollyStops(int n, double a_mm, double b_mm) {

@@ -7,6 +7,7 @@
 #include <limits>
 
 #include "relcam/common/atomic_file.h"
+#include "relcam/common/sphere.h"
 #include "relcam/common/yaml.h"
 #include "relcam/rig/libusb_transport.h"
 
@@ -76,6 +77,130 @@ Expected<ServoAxisConfig> parseAxis(const Node& n, std::string_view name, int ma
     }
   }
   return a;
+}
+
+Expected<std::array<double, 3>> triple(const Node& n) {
+  if (!n.isSequence() || n.children().size() != 3) {
+    return std::unexpected(n.error("expected a list of 3 numbers"));
+  }
+  std::array<double, 3> a{};
+  for (std::size_t i = 0; i < 3; ++i) {
+    auto v = yaml::asDouble(n.children()[i]);
+    if (!v) return std::unexpected(v.error());
+    a[i] = *v;
+  }
+  return a;
+}
+
+/// camera.sim.scene.lens; the focal length and principal point default to the camera's
+/// hfov_deg and image centre.
+Expected<lens::Lens> parseLens(const Node& n, int w, int h, double hfov_deg) {
+  RELCAM_TRY(m, MapReader::of(n, "camera.sim.scene.lens"));
+  RELCAM_TRY(model, m.optional<std::string>("model", "brown-conrady"));
+  lens::Lens l;
+  if (model == "brown-conrady") {
+    l = lens::Lens::pinhole(w, h, degToRad(hfov_deg));
+    auto& b = l.brown;
+    RELCAM_TRY(fx, m.optional<double>("fx", b.fx));
+    RELCAM_TRY(fy, m.optional<double>("fy", fx));
+    RELCAM_TRY(cx, m.optional<double>("cx", b.cx));
+    RELCAM_TRY(cy, m.optional<double>("cy", b.cy));
+    RELCAM_TRY(k1, m.optional<double>("k1", 0.0));
+    RELCAM_TRY(k2, m.optional<double>("k2", 0.0));
+    RELCAM_TRY(k3, m.optional<double>("k3", 0.0));
+    RELCAM_TRY(p1, m.optional<double>("p1", 0.0));
+    RELCAM_TRY(p2, m.optional<double>("p2", 0.0));
+    if (!(fx > 0 && fy > 0)) return std::unexpected(n.error("fx and fy must be > 0"));
+    b = {fx, fy, cx, cy, k1, k2, k3, p1, p2};
+  } else if (model == "fisheye") {
+    l = lens::Lens::equidistant(w, h, degToRad(hfov_deg));
+    auto& f = l.fisheye;
+    RELCAM_TRY(ff, m.optional<double>("f", f.f));
+    RELCAM_TRY(cx, m.optional<double>("cx", f.cx));
+    RELCAM_TRY(cy, m.optional<double>("cy", f.cy));
+    RELCAM_TRY(k1, m.optional<double>("k1", 0.0));
+    RELCAM_TRY(k2, m.optional<double>("k2", 0.0));
+    RELCAM_TRY(k3, m.optional<double>("k3", 0.0));
+    RELCAM_TRY(k4, m.optional<double>("k4", 0.0));
+    RELCAM_TRY(mt, m.optional<double>("max_theta_deg", 180.0));
+    if (!(ff > 0)) return std::unexpected(n.error("f must be > 0"));
+    if (auto r = checkRange(n, "max_theta_deg", mt, 1, 180); !r) return std::unexpected(r.error());
+    f.f = ff, f.cx = cx, f.cy = cy, f.k1 = k1, f.k2 = k2, f.k3 = k3, f.k4 = k4;
+    f.max_theta = degToRad(mt);
+  } else {
+    return std::unexpected(
+        n.find("model")->error(fmt::format("lens model '{}': brown-conrady or fisheye", model)));
+  }
+  if (auto f = m.finish(); !f) return std::unexpected(f.error());
+  // The image centre must see through the lens (a lens that folds there is a typo).
+  if (!l.unproject({0.5 * w, 0.5 * h})) {
+    return std::unexpected(n.error("the lens has no ray at the image centre"));
+  }
+  return l;
+}
+
+Expected<SceneOptions> parseScene(const Node& n, const SimCameraOptions& cam,
+                                  std::string& near_name) {
+  RELCAM_TRY(m, MapReader::of(n, "camera.sim.scene"));
+  SceneOptions o;
+  o.width = cam.width;
+  o.height = cam.height;
+  o.reference_exposure_us = cam.reference_exposure_us;
+  o.lens = lens::Lens::pinhole(cam.width, cam.height, degToRad(cam.hfov_deg));
+  if (const Node* ln = m.optional("lens")) {
+    RELCAM_TRY(l, parseLens(*ln, cam.width, cam.height, cam.hfov_deg));
+    o.lens = l;
+  }
+  if (const Node* kn = m.optional("kinematics")) {
+    RELCAM_TRY(k, parseKinematics(*kn));
+    o.kinematics = k;
+  }
+  RELCAM_TRY(near, m.optional<std::string>("near", "room"));
+  if (near == "room") {
+    o.near = NearGeometry::defaultRoom();
+  } else if (near != "none") {
+    return std::unexpected(n.find("near")->error(fmt::format("near '{}': room or none", near)));
+  }
+  near_name = near;
+  RELCAM_TRY(spa, m.optionalInteger("samples_per_axis", 2, 1, 16));
+  o.samples_per_axis = static_cast<int>(spa);
+  RELCAM_TRY(threads, m.optionalInteger("threads", 0, 0, 256));
+  o.threads = static_cast<int>(threads);
+  if (const Node* vn = m.optional("vignetting")) {
+    RELCAM_TRY(v, MapReader::of(*vn, "camera.sim.scene.vignetting"));
+    RELCAM_TRY(p, v.optional<double>("cos_power", 4.0));
+    if (auto r = checkRange(*vn, "cos_power", p, 0, 8); !r) return std::unexpected(r.error());
+    o.vignetting_cos_power = p;
+    if (const Node* pn = v.optional("poly")) {
+      RELCAM_TRY(a, triple(*pn));
+      o.vignetting_poly = a;
+    }
+    if (auto f = v.finish(); !f) return std::unexpected(f.error());
+  }
+  if (const Node* nn = m.optional("noise")) {
+    RELCAM_TRY(v, MapReader::of(*nn, "camera.sim.scene.noise"));
+    RELCAM_TRY(rd, v.optional<double>("read", 0.0));
+    RELCAM_TRY(sh, v.optional<double>("shot", 0.0));
+    RELCAM_TRY(seed, v.optionalInteger("seed", 1, 0, std::numeric_limits<long long>::max()));
+    if (auto f = v.finish(); !f) return std::unexpected(f.error());
+    if (auto r = checkRange(*nn, "read", rd, 0, 1); !r) return std::unexpected(r.error());
+    if (auto r = checkRange(*nn, "shot", sh, 0, 1); !r) return std::unexpected(r.error());
+    o.read_noise = rd;
+    o.shot_noise = sh;
+    o.noise_seed = static_cast<std::uint64_t>(seed);
+  }
+  if (const Node* bn = m.optional("motion_blur")) {
+    RELCAM_TRY(v, MapReader::of(*bn, "camera.sim.scene.motion_blur"));
+    RELCAM_TRY(bp, v.optional<double>("pan_deg", 0.0));
+    RELCAM_TRY(bt, v.optional<double>("tilt_deg", 0.0));
+    RELCAM_TRY(bs, v.optionalInteger("samples", 16, 1, 1024));
+    if (auto f = v.finish(); !f) return std::unexpected(f.error());
+    if (auto r = checkRange(*bn, "pan_deg", bp, -90, 90); !r) return std::unexpected(r.error());
+    if (auto r = checkRange(*bn, "tilt_deg", bt, -90, 90); !r) return std::unexpected(r.error());
+    o.blur = {bp, bt, static_cast<int>(bs)};
+  }
+  if (auto f = m.finish(); !f) return std::unexpected(f.error());
+  return o;
 }
 
 }  // namespace
@@ -204,9 +329,16 @@ Expected<RigConfig> parseRigConfig(std::string_view text, std::string file_name)
     RELCAM_TRY(m, MapReader::of(*sn, "camera.sim"));
     RELCAM_TRY(fi, m.optionalInteger("frame_interval_ms", 33, 1, 10000));
     RELCAM_TRY(ref, m.optional<double>("reference_exposure_us", 10000.0));
-    if (auto f = m.finish(); !f) return std::unexpected(f.error());
+    if (auto r = checkRange(*sn, "reference_exposure_us", ref, 1, 60e6); !r) {
+      return std::unexpected(r.error());
+    }
     c.camera.frame_interval = std::chrono::milliseconds(fi);
     c.camera.reference_exposure_us = ref;
+    if (const Node* scene = m.optional("scene")) {
+      RELCAM_TRY(so, parseScene(*scene, c.camera, c.sim_scene_near));
+      c.sim_scene = std::move(so);
+    }
+    if (auto f = m.finish(); !f) return std::unexpected(f.error());
   }
   if (const Node* vn = cm.optional("v4l2")) {
     RELCAM_TRY(m, MapReader::of(*vn, "camera.v4l2"));
@@ -267,6 +399,11 @@ nlohmann::json RigConfig::toJson() const {
   if (camera_driver == "v4l2") {
     cam["v4l2"] = {{"device", camera_device}, {"pixel_format", camera_pixel_format}};
   }
+  if (camera_driver == "sim" && sim_scene) {
+    nlohmann::json scene = sim_scene->toJson();
+    scene["near"] = sim_scene_near;  // the name, not every face (ground-truth.json has those)
+    cam["sim_scene"] = std::move(scene);
+  }
   // Not the source path: resuming with the same configuration from another path must work.
   return {{"name", name}, {"mount", m}, {"camera", cam}};
 }
@@ -275,6 +412,11 @@ std::function<std::optional<MountPose>()> Rig::truth() const {
   if (sim_mount == nullptr) return {};
   SimMount* m = sim_mount;
   return [m] { return std::optional<MountPose>(m->truePose()); };
+}
+
+Expected<void> Rig::writeGroundTruth(const std::filesystem::path& dir) const {
+  if (!scene) return {};
+  return rig::writeGroundTruth(*scene, dir);
 }
 
 Expected<Rig> makeRig(const RigConfig& config, Clock& clock, Environment environment) {
@@ -307,8 +449,15 @@ Expected<Rig> makeRig(const RigConfig& config, Clock& clock, Environment environ
         return s ? s->position : MountPose{};
       };
     }
-    rig.camera = std::make_unique<SimCamera>(clock, config.camera, std::move(environment),
-                                             std::move(attitude));
+    auto cam = std::make_unique<SimCamera>(clock, config.camera, environment, std::move(attitude));
+    if (config.sim_scene) {
+      auto scene = std::make_shared<const SimScene>(*config.sim_scene, environment);
+      cam->setRenderer([scene](const MountPose& axes, const Exposure& exposure) {
+        return scene->render(axes, exposure);
+      });
+      rig.scene = std::move(scene);
+    }
+    rig.camera = std::move(cam);
   } else if (config.camera_driver == "v4l2") {
     rig.v4l2_io = std::make_unique<SystemV4l2Io>();
     V4l2CameraOptions vo;

@@ -242,7 +242,14 @@ Expected<MountStatus> ServoMount::status() {
   auto v = maestro_.readVariables();
   if (!v) return std::unexpected(v.error());
   s.connected = true;
-  s.position = poseFrom(*v);
+  // A channel at 0 qus has had no target since power-up (or was switched off): no position.
+  s.position_known = true;
+  for (const auto& a : axes()) {
+    if (v->servos.at(static_cast<std::size_t>(a.cfg->channel)).position == 0) {
+      s.position_known = false;
+    }
+  }
+  if (s.position_known) s.position = poseFrom(*v);
   if (v->errors != 0) s.latched_errors = maestro::describeErrors(v->errors);
   return s;
 }

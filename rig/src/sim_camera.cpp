@@ -141,7 +141,7 @@ Expected<Frame> SimCamera::capture(Clock::TimePoint not_before) {
   const auto ready = start + std::max(exposure, options_.frame_interval);
   if (clock_.now() < ready) clock_.sleepFor(ready - clock_.now());
   const MountPose pose = attitude_ ? attitude_() : MountPose{};
-  Frame f = render(pose.pan_deg, pose.tilt_deg);
+  Frame f = renderer_ ? renderer_(pose, options_.exposure) : render(pose.pan_deg, pose.tilt_deg);
   f.exposure_start = start;
   f.sequence = seq;
   return f;

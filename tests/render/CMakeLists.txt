@@ -19,3 +19,7 @@ add_dependencies(relcam_preview_test relcam)
 
 relcam_add_test(relcam_movie_test LABELS unit
   SOURCES movie_test.cpp LIBS relcam::render relcam::common)
+
+# The visible-region planner against dense per-pixel evaluation; mask plans (rig).
+relcam_add_test(relcam_visibility_test LABELS unit
+  SOURCES visibility_test.cpp LIBS relcam::render relcam::rig)

@@ -16,3 +16,10 @@ relcam_add_test(relcam_cli_rig_test LABELS unit
   SOURCES cli_rig_test.cpp ${PROJECT_SOURCE_DIR}/daemon/src/cli_rig.cpp
   LIBS relcam::rig CLI11::CLI11 fmt::fmt)
 target_compile_definitions(relcam_cli_rig_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The physically modelled simulator: lens models (common/lens.h), the head's kinematics, the
+# panorama-backed scene camera.
+relcam_add_test(relcam_sim_test LABELS unit
+  SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/../unit/common/lens_test.cpp kinematics_test.cpp
+          sim_scene_test.cpp
+  LIBS relcam::rig)

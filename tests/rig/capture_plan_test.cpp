@@ -10,6 +10,7 @@
 #include <numbers>
 
 #include "relcam/common/sphere.h"
+#include "relcam/common/sphere_mask.h"
 
 namespace relcam::rig {
 namespace {
@@ -216,6 +217,87 @@ TEST(CapturePlan, InvalidRequestsAndRegionText) {
   EXPECT_FALSE(parseRegion("0:10:0:95"));
   EXPECT_FALSE(parseRegion("0:10:0:5:7"));
   EXPECT_FALSE(dollyStops(0, 0, 1));
+}
+
+/// Masked directions among `dirs` that no effective frame of the plan contains.
+int uncoveredMasked(const CapturePlan& plan, const SphereMask& mask,
+                    const std::vector<Eigen::Vector3d>& dirs) {
+  std::vector<Eigen::Vector3d> masked;
+  for (const auto& d : dirs) {
+    if (mask.test(d)) masked.push_back(d);
+  }
+  EXPECT_GT(masked.size(), 0u);
+  return uncovered(plan, masked);
+}
+
+TEST(CapturePlan, MaskPlanCoversEveryMaskedDirectionWithFewerShots) {
+  struct Cap {
+    double yaw, pitch, radius;
+  };
+  // A forward cone, one across the seam and touching the nadir, and a ring of small caps.
+  const std::vector<std::vector<Cap>> masks = {
+      {{0, 0, 40}}, {{179, -75, 25}}, {{-90, 30, 5}, {45, -20, 5}, {120, 80, 3}}};
+  for (const auto& caps : masks) {
+    auto mask = SphereMask::make(720);
+    ASSERT_TRUE(mask);
+    for (const Cap& c : caps) {
+      mask->addCap(directionFromYawPitch(degToRad(c.yaw), degToRad(c.pitch)), degToRad(c.radius));
+    }
+    PlanRequest rq;
+    rq.hfov_deg = 60;
+    rq.vfov_deg = 45;
+    rq.overlap = 0.25;
+    auto full = CapturePlan::make(rq);
+    rq.mask = *mask;
+    auto plan = CapturePlan::make(rq);
+    ASSERT_TRUE(full && plan) << (plan ? "" : plan.error().message);
+    EXPECT_LT(plan->shots().size(), full->shots().size()) << caps.size();
+    EXPECT_EQ(plan->fullSphereShotCount(), full->shots().size());
+    EXPECT_EQ(uncoveredMasked(*plan, *mask, sphereSamples(100000)), 0) << caps.size();
+    // Indices are the capture order, and the plan survives capture.json.
+    for (std::size_t i = 0; i < plan->shots().size(); ++i) EXPECT_EQ(plan->shots()[i].index, i);
+    auto back = CapturePlan::fromJson(nlohmann::json::parse(plan->toJson().dump()));
+    ASSERT_TRUE(back) << back.error().message;
+    EXPECT_EQ(back->shots().size(), plan->shots().size());
+    EXPECT_EQ(back->toJson(), plan->toJson());
+    // It costs less time to capture.
+    EXPECT_LT(estimateCaptureSeconds(*plan, {}), estimateCaptureSeconds(*full, {}));
+  }
+}
+
+TEST(CapturePlan, FullMaskFallsBackToTheFullSphereAndEmptyNeedsNoShots) {
+  auto mask = SphereMask::make(360);
+  ASSERT_TRUE(mask);
+  PlanRequest rq;
+  auto full = CapturePlan::make(rq);
+  ASSERT_TRUE(full);
+  rq.mask = *mask;
+  auto none = CapturePlan::make(rq);
+  ASSERT_TRUE(none);
+  EXPECT_EQ(none->shots().size(), 0u);
+  mask->fill(true);
+  rq.mask = *mask;
+  auto all = CapturePlan::make(rq);
+  ASSERT_TRUE(all);
+  EXPECT_EQ(all->toJson().at("shots"), full->toJson().at("shots"));
+  rq.region = Region{};
+  EXPECT_FALSE(CapturePlan::make(rq));  // a region or a mask, not both
+}
+
+TEST(CapturePlan, CaptureTimeFollowsTheModel) {
+  PlanRequest rq;
+  auto plan = CapturePlan::make(rq);
+  ASSERT_TRUE(plan);
+  CaptureTimeModel m;
+  m.pan_deg_per_s = 1e12;
+  m.tilt_deg_per_s = 1e12;
+  m.settle_s = 0.5;
+  m.shot_s = 0.25;
+  const double n = double(plan->shots().size());
+  EXPECT_NEAR(estimateCaptureSeconds(*plan, m), n * 0.75, 1e-6);
+  // Slewing: at 10 deg/s the travel adds travelDeg / 10 when pan and tilt never both limit.
+  m.pan_deg_per_s = m.tilt_deg_per_s = 10;
+  EXPECT_NEAR(estimateCaptureSeconds(*plan, m), n * 0.75 + plan->travelDeg() / 10, 1e-6);
 }
 
 }  // namespace

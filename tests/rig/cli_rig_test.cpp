@@ -11,6 +11,7 @@
 
 #include "relcam/common/atomic_file.h"
 #include "relcam/rig/capture_set.h"
+#include "relcam/rig/sim_scene.h"
 
 namespace relcam::cli {
 std::function<std::optional<int>()> addRigCommands(CLI::App& app, std::ostream& out,
@@ -56,6 +57,9 @@ TEST(CliRig, StatusMovePark) {
   auto s = run({"rig", "status", "--rig", kSim});
   EXPECT_EQ(s.rc, 0) << s.err;
   EXPECT_NE(s.out.find("latched errors: none"), std::string::npos) << s.out;
+  // A fresh simulated head has had no target yet: no made-up angle (pan -270 / tilt -135).
+  EXPECT_NE(s.out.find("no position yet"), std::string::npos) << s.out;
+  EXPECT_EQ(s.out.find("-270"), std::string::npos) << s.out;
   auto m = run({"rig", "move", "--rig", kSim, "--pan", "45", "--tilt", "-10"});
   EXPECT_EQ(m.rc, 0) << m.err;
   EXPECT_NE(m.out.find("pan 45.0"), std::string::npos) << m.out;
@@ -65,6 +69,34 @@ TEST(CliRig, StatusMovePark) {
   auto p = run({"rig", "park", "--rig", kSim});
   EXPECT_EQ(p.rc, 0) << p.err;
   EXPECT_NE(p.out.find("tilt -90.0"), std::string::npos) << p.out;
+}
+
+TEST(CliRig, SceneCameraCaptureWritesGroundTruth) {
+  const std::string rig_file = std::string(RELCAM_SOURCE_DIR) + "/config/rig-sim-scene.yaml";
+  const auto dir = fs::temp_directory_path() / ("relcam-cli-scene-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  auto s = run({"rig", "status", "--rig", rig_file});
+  EXPECT_EQ(s.rc, 0) << s.err;
+  auto r =
+      run({"capture", "--rig", rig_file, "--plan", "region:-20:20:-5:5", "--out", dir.string()});
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("ground truth: "), std::string::npos) << r.out;
+  auto set = rig::readCaptureSet(dir);
+  ASSERT_TRUE(set) << set.error().message;
+  auto gt = rig::readGroundTruth(dir);
+  ASSERT_TRUE(gt) << gt.error().message;
+  ASSERT_EQ(gt->shots.size(), set->shots.size());
+  ASSERT_FALSE(gt->shots.empty());
+  EXPECT_EQ(gt->kinematics.camera_offset_mm[0], 8.0);
+  for (std::size_t i = 0; i < gt->shots.size(); ++i) {
+    EXPECT_EQ(gt->shots[i].file, set->shots[i].file);
+    EXPECT_EQ(gt->shots[i].axes.pan_deg, set->shots[i].truth->pan_deg);
+    const rig::CameraPose p =
+        rig::cameraPose(gt->kinematics, gt->shots[i].axes.pan_deg, gt->shots[i].axes.tilt_deg);
+    EXPECT_LT((p.centre_mm - gt->shots[i].pose.centre_mm).norm(), 1e-12);
+    EXPECT_GT(p.centre_mm.norm(), 5.0);  // the 8 mm offset is there
+  }
+  fs::remove_all(dir);
 }
 
 TEST(CliRig, CaptureWritesAValidSetAndResumes) {

@@ -244,5 +244,29 @@ TEST(SimMount, BacklashAndNoiseAreDeterministicGroundTruth) {
   EXPECT_LT(std::abs(a.truePose().pan_deg - 5.0), 0.5);
 }
 
+TEST(SimMount, FreshMountHasNoPositionUntilTheFirstMove) {
+  // A Maestro channel reads 0 qus until its first target: that is no angle (it used to be
+  // reported as pan -270 / tilt -135 through the pulse mapping).
+  ManualClock clock;
+  SimMount m(clock, headConfig(), {});
+  auto s = m.status();
+  ASSERT_TRUE(s) << s.error().message;
+  EXPECT_TRUE(s->connected);
+  EXPECT_FALSE(s->position_known);
+  ASSERT_TRUE(m.moveTo({12, -8, {}}));
+  s = m.status();
+  ASSERT_TRUE(s);
+  EXPECT_TRUE(s->position_known);
+  EXPECT_NEAR(s->position.pan_deg, 12, 0.125 / (1000.0 / 180.0));  // half a quarter-us
+  EXPECT_NEAR(s->position.tilt_deg, -8, 0.01);
+  // Parking is a position too.
+  SimMount p(clock, headConfig(), {});
+  ASSERT_TRUE(p.park());
+  s = p.status();
+  ASSERT_TRUE(s);
+  EXPECT_TRUE(s->position_known);
+  EXPECT_NEAR(s->position.tilt_deg, -90, 0.01);
+}
+
 }  // namespace
 }  // namespace relcam::rig

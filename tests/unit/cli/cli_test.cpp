@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <vector>
 
@@ -169,6 +170,46 @@ TEST(CliRender, WritesAFrameWithItsMetadata) {
   ASSERT_TRUE(std::filesystem::exists(exr));
   EXPECT_GT(std::filesystem::file_size(exr), 1000u);
   std::filesystem::remove_all(dir);
+}
+
+TEST(CliPlan, PlansFewerShotsForAForwardWarpViewAndReportsJson) {
+  const auto r = run({"plan", "--metric", "alcubierre", "--v", "5", "--size", "160x90", "--json"});
+  ASSERT_EQ(r.rc, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_LT(j.at("shots").get<int>(), j.at("full_sphere_shots").get<int>());
+  EXPECT_GT(j.at("saving").get<double>(), 0.0);
+  EXPECT_LT(j.at("capture_s").get<double>(), j.at("full_sphere_capture_s").get<double>());
+  EXPECT_GT(j.at("coverage").get<double>(), 0.0);
+  EXPECT_LT(j.at("coverage").get<double>(), 0.5);
+  const int w = j.at("panorama").at("width").get<int>();
+  EXPECT_EQ(w % 64, 0);
+  EXPECT_EQ(j.at("panorama").at("height").get<int>(), w / 2);
+  // Human-readable form, the mask as an image and the plan as JSON.
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("relcam_cli_plan_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string png = (dir / "mask.png").string(), plan = (dir / "plan.json").string();
+  const auto t =
+      run({"plan", "--metric", "schwarzschild", "--r-obs", "6", "--size", "160x90", "--look",
+           "180,0", "--fov-deg", "120", "--mask-png", png, "--plan-json", plan});
+  ASSERT_EQ(t.rc, 0) << t.err;
+  EXPECT_THAT(t.out, HasSubstr("shots:"));
+  EXPECT_THAT(t.out, HasSubstr("every direction is seen"));
+  EXPECT_THAT(t.out, HasSubstr("saves 0"));
+  EXPECT_GT(std::filesystem::file_size(png), 100u);
+  EXPECT_GT(std::filesystem::file_size(plan), 100u);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(CliPlan, BadRequestsAreUsageErrors) {
+  const auto a = run({"plan", "--metric", "alcubierre", "--v", "5", "--size", "10"});
+  EXPECT_EQ(a.rc, 2);
+  EXPECT_THAT(a.err, HasSubstr("--size"));
+  const auto b = run({"plan", "--metric", "alcubierre", "--v", "5", "--keyframe", "v=1@0"});
+  EXPECT_EQ(b.rc, 2);
+  EXPECT_THAT(b.err, HasSubstr("--frames"));
+  const auto c = run({"plan", "--metric", "alcubierre", "--v", "5", "--overlap", "2"});
+  EXPECT_EQ(c.rc, 2);
 }
 
 }  // namespace

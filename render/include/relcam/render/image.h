@@ -35,7 +35,8 @@ inline constexpr int kMaxImageSide = 32768;
 
 using Metadata = std::vector<std::pair<std::string, std::string>>;
 
-/// Linear EXR (half or float), metadata as string attributes; written atomically.
+/// Linear EXR (half or float), metadata as string attributes ("relcam:KEY"; a "DateTime" entry
+/// sets the standard attribute, else OpenEXR stamps the time of writing); written atomically.
 [[nodiscard]] Expected<void> writeExr(const std::filesystem::path& path, const Image& image,
                                       const Metadata& metadata = {}, bool half = true);
 

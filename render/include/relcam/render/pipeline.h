@@ -2,6 +2,7 @@
 // One frame from start to end: the panorama (a file or procedural), the map's GPU table sized
 // to the error budget, and a backend (OpenGL through OSMesa, or the CPU reference).
 
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <string>
@@ -43,10 +44,21 @@ struct TableReport {
   double table_error_rad = 0.0, gpu_error_rad = 0.0;
   int texels = 0;
   std::string param_hash;
+  bool cached = false;  ///< the adaptive table came from the cache directory
 };
 [[nodiscard]] Expected<GpuTable> makeGpuTable(const physics::MetricParams& params,
                                               physics::MapMethod method, double budget_rad,
                                               TableReport* report = nullptr);
+/// The same, with the adaptive table kept in `cache_dir` (one LUT file per metric, parameters,
+/// method and budget; docs/lut-format.md): loaded when present and valid, else built and saved
+/// atomically. The resampled table is the same either way.
+[[nodiscard]] Expected<GpuTable> makeGpuTable(const physics::MetricParams& params,
+                                              physics::MapMethod method, double budget_rad,
+                                              const std::filesystem::path& cache_dir,
+                                              TableReport* report = nullptr);
+/// The cache file name for a table: 16 hex digits of a hash of its parameters, ".lut".
+[[nodiscard]] std::string tableCacheName(const physics::MetricParams& params,
+                                         physics::MapMethod method, double budget_rad);
 
 /// The exact map for the CPU reference: the closed form, or for metrics without one an
 /// adaptive table at `budget_rad` / 100 (interpolation error far below a pixel; a per-sample
@@ -64,6 +76,7 @@ class FrameRenderer {
     int rasterizer_threads = 0;  ///< GL: LP_NUM_THREADS (0: llvmpipe's default)
     int reference_samples = 4;   ///< CPU: N x N samples per pixel
     int cpu_threads = 0;
+    std::filesystem::path table_cache_dir;  ///< empty: tables live only in memory
   };
   [[nodiscard]] static Expected<std::unique_ptr<FrameRenderer>> create(PanoramaSource panorama,
                                                                        const Options& options);

@@ -8,7 +8,10 @@
 // at least `overlap` of their field of view. The row spacing is at most the effective vertical
 // field (and horizontal, so a pole shot covers its cap); in each row the yaw step is twice the
 // narrowest half-width that the effective frame covers over the row's band of latitudes.
-// A region plan covers a yaw/pitch box instead. Shots are ordered as a serpentine (yaw
+// A region plan covers a yaw/pitch box instead. A mask plan (PlanRequest::mask, the visible
+// region of a job: render/visibility.h) keeps only the full-sphere grid's shots whose effective
+// frame comes within reach of a masked cell, so every masked direction stays inside at least
+// one kept effective frame (docs/planning.md). Shots are ordered as a serpentine (yaw
 // ascending, then descending on the next row; a pole shot takes its neighbour's yaw) and each
 // dolly stop reverses the previous one's order, so the head never sweeps back across a row.
 // Angles in degrees, conventions of common/sphere.h (yaw positive turning right).
@@ -21,6 +24,7 @@
 #include <vector>
 
 #include "relcam/common/error.h"
+#include "relcam/common/sphere_mask.h"
 #include "relcam/rig/mount.h"
 
 namespace relcam::rig {
@@ -35,10 +39,12 @@ struct Region {
 };
 
 struct PlanRequest {
-  double hfov_deg = 60.0;              ///< lens horizontal field of view (pinhole), (0, 180)
-  double vfov_deg = 45.0;              ///< lens vertical field of view, (0, 180)
-  double overlap = 0.25;               ///< fraction of the field shared by neighbours, [0, 0.9]
-  std::optional<Region> region;        ///< nullopt: the full sphere
+  double hfov_deg = 60.0;        ///< lens horizontal field of view (pinhole), (0, 180)
+  double vfov_deg = 45.0;        ///< lens vertical field of view, (0, 180)
+  double overlap = 0.25;         ///< fraction of the field shared by neighbours, [0, 0.9]
+  std::optional<Region> region;  ///< nullopt: the full sphere
+  /// The directions to cover (not with `region`): the full-sphere grid's shots that reach it.
+  std::optional<SphereMask> mask;
   std::vector<double> dolly_stops_mm;  ///< empty: one stop, no dolly move
 };
 
@@ -65,13 +71,30 @@ class CapturePlan {
   /// Head travel in degrees: the sum over moves of the larger axis change (pan and tilt move
   /// at once), from the first shot.
   [[nodiscard]] double travelDeg() const;
+  /// Shots of the full-sphere plan with the same lens and stops (what a mask plan saves on).
+  [[nodiscard]] std::size_t fullSphereShotCount() const { return full_sphere_shots_; }
   /// Fails naming the first shot the mount cannot reach.
   [[nodiscard]] Expected<void> checkLimits(const MountLimits& limits) const;
 
  private:
   PlanRequest request_;
   std::vector<PlannedShot> shots_;
+  std::size_t full_sphere_shots_ = 0;
 };
+
+/// A simple capture-time model (docs/planning.md): per shot, the move from the previous shot
+/// (pan, tilt and dolly at once at constant speed, acceleration ignored), the settle time and
+/// the time to expose, read out and store a frame.
+struct CaptureTimeModel {
+  double pan_deg_per_s = 60.0;   ///< > 0
+  double tilt_deg_per_s = 60.0;  ///< > 0
+  double dolly_mm_per_s = 20.0;  ///< > 0
+  double settle_s = 0.3;         ///< rig config settle_ms
+  double shot_s = 0.2;           ///< exposure, readout and write
+};
+
+/// Predicted capture time of a plan, seconds (the first shot is reached from its own pose).
+[[nodiscard]] double estimateCaptureSeconds(const CapturePlan& plan, const CaptureTimeModel& m);
 
 /// `n` stops evenly from `a_mm` to `b_mm` inclusive (n = 1: a_mm).
 [[nodiscard]] Expected<std::vector<double>> dollyStops(int n, double a_mm, double b_mm);

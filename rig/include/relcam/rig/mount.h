@@ -36,7 +36,10 @@ struct MountLimits {
 
 struct MountStatus {
   bool connected = false;
-  MountPose position;          ///< reported (from the controller), valid when connected
+  MountPose position;  ///< reported (from the controller), valid when position_known
+  /// False while the controller has no position to report: a Maestro channel that has had no
+  /// target since power-up reads 0 (servo off, shaft wherever it rests), which is no angle.
+  bool position_known = false;
   std::string latched_errors;  ///< decoded controller error flags, empty if none
   bool emergency_stopped = false;
 };

@@ -16,6 +16,7 @@
 #include "relcam/rig/servo_mount.h"
 #include "relcam/rig/sim_camera.h"
 #include "relcam/rig/sim_mount.h"
+#include "relcam/rig/sim_scene.h"
 #include "relcam/rig/v4l2_camera.h"
 
 namespace relcam::rig {
@@ -35,6 +36,9 @@ struct RigConfig {
   std::string camera_device;                  ///< v4l2: stable path (/dev/v4l/by-id/...)
   std::string camera_pixel_format = "mjpeg";  ///< v4l2: mjpeg | yuyv
   SimCameraOptions camera;                    ///< mode, field of view, exposure (all drivers)
+  /// camera.sim.scene: the physically modelled scene camera (sim driver), else the pinhole.
+  std::optional<SceneOptions> sim_scene;
+  std::string sim_scene_near = "room";  ///< camera.sim.scene.near: room | none
 
   /// The configuration as JSON, for capture.json "rig" (without `source`).
   [[nodiscard]] nlohmann::json toJson() const;
@@ -51,6 +55,11 @@ struct Rig {
   std::unique_ptr<Mount> mount;
   std::unique_ptr<Camera> camera;
   SimMount* sim_mount = nullptr;  ///< set for the sim driver (ground truth)
+  /// The scene the simulated camera renders (camera.sim.scene), else null.
+  std::shared_ptr<const SimScene> scene;
+  /// Writes dir/ground-truth.json for the capture set in `dir` when the rig has a scene (else
+  /// does nothing).
+  [[nodiscard]] Expected<void> writeGroundTruth(const std::filesystem::path& dir) const;
   /// Ground truth for capture.json (sim mount), else empty.
   [[nodiscard]] std::function<std::optional<MountPose>()> truth() const;
 };

@@ -6,7 +6,8 @@
 // It streams at a fixed frame interval on the injected Clock, so capture(not_before) waits for
 // the next frame that starts after not_before, as a real camera's stale-frame dropping would.
 // Faults: disconnect (ENODEV until reconnected), stall (capture times out with ETIMEDOUT).
-// (Rendering from a panorama plus near geometry and a lens model comes later: issue 4.)
+// setRenderer() swaps the pinhole for the physically modelled scene camera (sim_scene.h: lens
+// model, head kinematics, near geometry, vignetting, noise), keeping the stream and the faults.
 
 #include <Eigen/Core>
 #include <functional>
@@ -48,6 +49,11 @@ class SimCamera final : public Camera {
   /// Renders the view at (yaw, pitch) degrees (what capture() does, without the stream).
   [[nodiscard]] Frame render(double yaw_deg, double pitch_deg) const;
 
+  /// Makes captured frames with `renderer(true axis angles, exposure)` instead of render():
+  /// the physically modelled scene (sim_scene.h) plugs in here. Empty = render().
+  using FrameRenderer = std::function<Frame(const MountPose&, const Exposure&)>;
+  void setRenderer(FrameRenderer renderer) { renderer_ = std::move(renderer); }
+
   // Faults
   void unplug();
   void replug();
@@ -60,6 +66,7 @@ class SimCamera final : public Camera {
   SimCameraOptions options_;
   Environment env_;
   std::function<MountPose()> attitude_;
+  FrameRenderer renderer_;
   mutable std::mutex mutex_;
   bool open_ = false;
   bool plugged_ = true;

@@ -1,0 +1,33 @@
+#pragma once
+// relcamd.yaml: where the daemon keeps its spool and state, which directories jobs may read
+// and write, the limits on what a job may ask for, and the render threads. Strict like a job
+// file: unknown keys and bad values are errors with file:line:column.
+
+#include <filesystem>
+#include <string>
+
+#include "relcam/common/error.h"
+#include "relcam/daemon/limits.h"
+#include "relcam/daemon/paths.h"
+
+namespace relcam::daemon {
+
+struct DaemonConfig {
+  std::filesystem::path state_dir;  ///< spool, job states, logs
+  std::filesystem::path cache_dir;  ///< aberration tables by parameter hash
+  Roots roots;                      ///< resolved at load; roots.output holds job outputs
+  JobLimits limits;
+  int threads = 0;  ///< rasterizer threads (0: all cores)
+  std::string source = "(defaults)";
+
+  /// Defaults: $STATE_DIRECTORY or /var/lib/relcamd, $CACHE_DIRECTORY or STATE/cache, the
+  /// output root STATE/output and no input roots. Nothing is created or resolved.
+  [[nodiscard]] static DaemonConfig defaults();
+  /// Creates the state, cache and output directories and resolves the roots.
+  [[nodiscard]] Expected<void> prepare();
+};
+
+/// Reads relcamd.yaml (relative paths are relative to the file's directory).
+[[nodiscard]] Expected<DaemonConfig> loadDaemonConfig(const std::filesystem::path& path);
+
+}  // namespace relcam::daemon

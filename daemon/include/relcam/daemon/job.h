@@ -1,0 +1,67 @@
+#pragma once
+// Job files (docs/jobs.md): YAML, strictly validated. Every error names file:line:column and
+// the field. A job is untrusted input: its paths are confined to the configured roots and its
+// sizes and counts to the configured limits, before anything runs.
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "relcam/common/error.h"
+#include "relcam/daemon/limits.h"
+#include "relcam/daemon/paths.h"
+#include "relcam/render/keyframes.h"
+#include "relcam/render/pipeline.h"
+
+namespace relcam::daemon {
+
+inline constexpr int kJobSchemaVersion = 1;
+
+/// Output of a render: numbered frames and an optional movie.
+struct JobOutputs {
+  bool png = true;
+  bool exr = false;
+  bool movie = false;
+  double exposure = 0.0;
+  render::ToneMap tone_map = render::ToneMap::kClamp;
+};
+
+struct Job {
+  int version = kJobSchemaVersion;
+  std::string name;  ///< [A-Za-z0-9._-]{1,64}; the file name's stem by default
+  int priority = 0;  ///< -100..100, higher runs first
+  /// The panorama the render reads (confined to the input roots), or a procedural one
+  /// ("grid", "grid:WIDTH", "directions").
+  std::string panorama;
+  std::optional<std::filesystem::path> panorama_path;  ///< resolved, when a file
+  render::FrameRenderer::Frame frame;                  ///< before keyframes apply
+  render::Keyframes keyframes;
+  int frames = 1;
+  double fps = 30.0;
+  JobOutputs outputs;
+  render::Backend backend = render::Backend::kGl;
+  int reference_samples = 4;  ///< cpu backend: N x N per pixel
+
+  /// Frame k of the sequence with its keyframes applied.
+  [[nodiscard]] Expected<render::FrameRenderer::Frame> frameAt(int k) const;
+};
+
+/// Parses and validates a job. `file_name` names the source in messages.
+[[nodiscard]] Expected<Job> parseJob(std::string_view text, const std::string& file_name,
+                                     const Roots& roots, const JobLimits& limits);
+/// Reads (size-capped) and parses a job file.
+[[nodiscard]] Expected<Job> loadJob(const std::filesystem::path& path, const Roots& roots,
+                                    const JobLimits& limits);
+
+/// A stable hash of the job's content (the canonical form below), for checkpoints and caches.
+[[nodiscard]] std::string jobHash(const Job& job);
+/// The job's settings in canonical JSON (what the result file records).
+[[nodiscard]] std::string describeJob(const Job& job);
+
+/// Whether `name` is a valid job name.
+[[nodiscard]] bool validJobName(std::string_view name);
+
+}  // namespace relcam::daemon

@@ -1,0 +1,57 @@
+#pragma once
+// Runs one job's pipeline, checkpointed: the same code serves relcamd and `relcam run`.
+//
+// Stages: load (the panorama), frames (each frame's table, from the table cache when
+// present, then the frame), movie, done. After every frame the checkpoint file
+// (OUT/.checkpoint.json, written atomically) records how many frames are on disk; a run that
+// finds a checkpoint of the same job and panorama content resumes after its last frame. Every
+// output is written to a temporary sibling and renamed, so a crash at any point leaves only
+// whole files under output names, and a resumed run writes the same bytes as an uninterrupted
+// one (rendering is deterministic; the movie is encoded from the frame files at the end).
+
+#include <atomic>
+#include <filesystem>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <string_view>
+
+#include "relcam/common/error.h"
+#include "relcam/daemon/job.h"
+
+namespace relcam::daemon {
+
+struct Progress {
+  std::string stage;  ///< load, frames, movie, done
+  int frames_done = 0;
+  int frames_total = 0;
+  double fraction = 0.0;  ///< of the whole job, [0, 1]
+};
+
+struct RunOptions {
+  std::filesystem::path out_dir;
+  std::filesystem::path table_cache;  ///< empty: no table cache on disk
+  int threads = 0;
+  /// Called after each stage step (from the running thread).
+  std::function<void(const Progress&)> progress;
+  /// Polled between frames: true stops the run at the next checkpoint.
+  std::function<bool()> should_stop;
+  std::function<void(std::string_view)> log;
+};
+
+struct RunResult {
+  bool completed = false;  ///< false: stopped by should_stop (resumable)
+  int frames_done = 0;
+  int resumed_from = 0;  ///< first frame this run rendered
+  int tables_built = 0, tables_loaded = 0;
+  double render_ms = 0.0, table_ms = 0.0, movie_ms = 0.0, total_ms = 0.0;
+  std::vector<std::string> outputs;  ///< file names relative to out_dir
+  [[nodiscard]] nlohmann::json toJson() const;
+};
+
+[[nodiscard]] Expected<RunResult> runJob(const Job& job, const RunOptions& options);
+
+/// Frame k's file name (frame_00042.png).
+[[nodiscard]] std::string frameFileName(int k, std::string_view ext);
+
+}  // namespace relcam::daemon

@@ -1,0 +1,254 @@
+#include "cli_plan.h"
+
+#include <fmt/format.h>
+#include <fmt/ostream.h>
+
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <optional>
+#include <ostream>
+#include <sstream>
+#include <vector>
+
+#include "relcam/common/atomic_file.h"
+#include "relcam/render/image.h"
+#include "relcam/render/keyframes.h"
+#include "relcam/render/visibility.h"
+#include "relcam/rig/capture_plan.h"
+#include "relcam/rig/rig_config.h"
+
+namespace relcam::cli::detail {
+
+namespace {
+
+Expected<std::vector<double>> numbers(const std::string& text, std::size_t min_n, std::size_t max_n,
+                                      const char* what) {
+  std::vector<double> v;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    double x = 0;
+    auto [p, ec] = std::from_chars(item.data(), item.data() + item.size(), x);
+    if (ec != std::errc() || p != item.data() + item.size() || !std::isfinite(x)) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("{} '{}': '{}' is not a number", what, text, item));
+    }
+    v.push_back(x);
+  }
+  if (v.size() < min_n || v.size() > max_n) {
+    return fail(ErrorCode::kInvalidArgument,
+                fmt::format("{} '{}' needs {} to {} numbers", what, text, min_n, max_n));
+  }
+  return v;
+}
+
+/// The frame the render options describe, as `relcam render` builds it (before keyframes).
+Expected<render::FrameRenderer::Frame> planFrame(const PlanOptions& o) {
+  render::FrameRenderer::Frame f;
+  auto params = o.metric.params();
+  if (!params) return std::unexpected(params.error());
+  f.view.metric = *params;
+  auto method = physics::parseMapMethod(o.metric.integrator);
+  if (!method) return std::unexpected(method.error());
+  f.method = *method;
+  auto axis = numbers(o.axis, 2, 2, "--axis");
+  if (!axis) return std::unexpected(axis.error());
+  f.view.axis_yaw = degToRad((*axis)[0]);
+  f.view.axis_pitch = degToRad((*axis)[1]);
+  if (!o.boost.empty()) {
+    auto b = numbers(o.boost, 3, 3, "--boost");
+    if (!b) return std::unexpected(b.error());
+    if (!((*b)[0] > -1.0 && (*b)[0] < 1.0)) {
+      return fail(ErrorCode::kInvalidArgument, "--boost: BETA must be in (-1, 1)");
+    }
+    f.view.boost =
+        render::Boost{(*b)[0], directionFromYawPitch(degToRad((*b)[1]), degToRad((*b)[2]))};
+  }
+  auto proj = render::parseProjection(o.camera);
+  if (!proj) return std::unexpected(proj.error());
+  int w = 0, h = 0;
+  const auto x = o.size.find('x');
+  bool size_ok = false;
+  if (x != std::string::npos) {
+    auto r1 = std::from_chars(o.size.data(), o.size.data() + x, w);
+    auto r2 = std::from_chars(o.size.data() + x + 1, o.size.data() + o.size.size(), h);
+    size_ok = r1.ec == std::errc() && r1.ptr == o.size.data() + x && r2.ec == std::errc() &&
+              r2.ptr == o.size.data() + o.size.size() && w > 0 && h > 0 && w <= 16384 && h <= 16384;
+  }
+  if (!size_ok) {
+    return fail(ErrorCode::kInvalidArgument,
+                fmt::format("--size '{}': expected WxH, each in 1..16384", o.size));
+  }
+  auto look = numbers(o.look, 2, 3, "--look");
+  if (!look) return std::unexpected(look.error());
+  auto& cam = f.settings.camera;
+  cam.projection = *proj;
+  cam.width = w;
+  cam.height = h;
+  cam.fov_deg = *proj == render::Projection::kEquirect ? 360.0 : o.fov_deg;
+  cam.yaw = degToRad((*look)[0]);
+  cam.pitch = degToRad((*look)[1]);
+  cam.roll = look->size() > 2 ? degToRad((*look)[2]) : 0.0;
+  if (auto ok = cam.validate(); !ok) return std::unexpected(ok.error());
+  if (!(o.budget_px > 0.0 && o.budget_px <= 10.0)) {
+    return fail(ErrorCode::kInvalidArgument, "--budget-px must be in (0, 10]");
+  }
+  f.budget_px = o.budget_px;
+  return f;
+}
+
+/// The mask as a PNG: white where a shot is needed.
+Expected<void> writeMaskPng(const std::string& path, const SphereMask& m) {
+  render::Image img(m.width(), m.height());
+  for (int j = 0; j < m.height(); ++j) {
+    for (int i = 0; i < m.width(); ++i) {
+      const float v = m.cell(i, j) ? 1.0f : 0.0f;
+      float* p = img.px(i, j);
+      p[0] = p[1] = p[2] = v;
+      p[3] = 1.0f;
+    }
+  }
+  return render::writePng(path, img);
+}
+
+}  // namespace
+
+CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
+  CLI::App* p = app.add_subcommand(
+      "plan",
+      "Plan the capture a render needs: the source directions its frames sample, the shots that "
+      "cover them, the capture time and the panorama resolution (docs/planning.md). Takes the "
+      "render options (no panorama). Angles in degrees.");
+  o.metric.add(*p);
+  p->add_option("--axis", o.axis, "YAW,PITCH: the metric's axis in the scene (default 0,0)");
+  p->add_option("--boost", o.boost, "BETA,YAW,PITCH: the observer's own velocity (|BETA| < 1)");
+  p->add_option("--camera", o.camera, "pinhole | equirect | fisheye (default pinhole)");
+  p->add_option("--fov-deg", o.fov_deg, "horizontal field of view, degrees (default 90)");
+  p->add_option("--size", o.size, "WxH pixels (default 1280x720)");
+  p->add_option("--look", o.look, "YAW,PITCH[,ROLL]: camera orientation (default 0,0,0)");
+  p->add_option("--budget-px", o.budget_px, "geometric error budget, output pixels (0.05)");
+  p->add_option("--frames", o.frames, "sequence length (0: one frame)")
+      ->check(CLI::Range(0, 100000));
+  p->add_option("--keyframe", o.keyframe, "sequence keyframes NAME=VALUE@T,... (as render)");
+  p->add_option("--lens-hfov", o.lens_hfov_deg, "capture lens horizontal field, deg (60)")
+      ->check(CLI::Range(1.0, 179.0));
+  p->add_option("--lens-vfov", o.lens_vfov_deg, "capture lens vertical field, deg (45)")
+      ->check(CLI::Range(1.0, 179.0));
+  p->add_option("--overlap", o.overlap, "field shared by neighbouring shots, [0, 0.9] (0.25)")
+      ->check(CLI::Range(0.0, 0.9));
+  p->add_option("--margin-deg", o.margin_deg,
+                "calibration margin around the sampled directions, deg (0.5)")
+      ->check(CLI::Range(0.0, 30.0));
+  p->add_option("--mask-width", o.mask_width, "mask cells around the equator (1440: 0.25 deg)")
+      ->check(CLI::Range(64, 8192));
+  p->add_option("--rig", o.rig,
+                "rig config (YAML) for the capture-time model: axis speeds and settle time");
+  p->add_flag("--json", o.json, "machine-readable output");
+  p->add_option("--mask-png", o.mask_png, "write the mask as a PNG (white: needed)");
+  p->add_option("--plan-json", o.plan_json, "write the capture plan (with its mask) as JSON");
+  return p;
+}
+
+int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
+  auto usage = [&](const Error& e) {
+    fmt::print(err, "relcam plan: {}\n", e.describe());
+    return 2;
+  };
+  auto base = planFrame(o);
+  if (!base) return usage(base.error());
+  std::optional<render::Keyframes> keys;
+  if (!o.keyframe.empty()) {
+    auto k = render::parseKeyframes(o.keyframe);
+    if (!k) return usage(k.error());
+    keys = std::move(*k);
+  }
+  auto frames = render::sequenceFrames(*base, keys ? &*keys : nullptr, o.frames);
+  if (!frames) return usage(frames.error());
+  rig::CaptureTimeModel tm;
+  std::string model = "default";
+  if (!o.rig.empty()) {
+    auto rc = rig::loadRigConfig(o.rig);
+    if (!rc) return usage(rc.error());
+    if (rc->mount.pan.max_speed > 0) tm.pan_deg_per_s = rc->mount.pan.max_speed;
+    if (rc->mount.tilt.max_speed > 0) tm.tilt_deg_per_s = rc->mount.tilt.max_speed;
+    if (rc->mount.dolly && rc->mount.dolly->max_speed > 0) {
+      tm.dolly_mm_per_s = rc->mount.dolly->max_speed;
+    }
+    tm.settle_s = std::chrono::duration<double>(rc->mount.settle).count();
+    model = o.rig;
+  }
+
+  render::VisibilityOptions vo;
+  vo.calibration_margin_deg = o.margin_deg;
+  vo.mask_width = o.mask_width % 2 == 0 ? o.mask_width : o.mask_width + 1;
+  auto vis = render::computeVisibility(*frames, vo);
+  if (!vis) {
+    fmt::print(err, "relcam plan: {}\n", vis.error().describe());
+    return 1;
+  }
+  rig::PlanRequest rq;
+  rq.hfov_deg = o.lens_hfov_deg;
+  rq.vfov_deg = o.lens_vfov_deg;
+  rq.overlap = o.overlap;
+  auto full = rig::CapturePlan::make(rq);
+  if (!full) return usage(full.error());
+  rq.mask = vis->mask;
+  auto plan = rig::CapturePlan::make(rq);
+  if (!plan) return usage(plan.error());
+  const double t_plan = rig::estimateCaptureSeconds(*plan, tm);
+  const double t_full = rig::estimateCaptureSeconds(*full, tm);
+  const std::size_t n = plan->shots().size(), nf = full->shots().size();
+  const double saving = nf > 0 ? 1.0 - double(n) / double(nf) : 0.0;
+
+  if (!o.mask_png.empty()) {
+    if (auto ok = writeMaskPng(o.mask_png, vis->mask); !ok) {
+      fmt::print(err, "relcam plan: {}\n", ok.error().describe());
+      return 1;
+    }
+  }
+  if (!o.plan_json.empty()) {
+    if (auto ok = writeFileAtomic(o.plan_json, plan->toJson().dump() + "\n"); !ok) {
+      fmt::print(err, "relcam plan: {}\n", ok.error().describe());
+      return 1;
+    }
+  }
+  const int w = vis->recommended_width;
+  if (o.json) {
+    nlohmann::json j = vis->summaryJson();
+    j["shots"] = n;
+    j["full_sphere_shots"] = nf;
+    j["saving"] = saving;
+    j["capture_s"] = t_plan;
+    j["full_sphere_capture_s"] = t_full;
+    j["time_model"] = {{"source", model},
+                       {"pan_deg_per_s", tm.pan_deg_per_s},
+                       {"tilt_deg_per_s", tm.tilt_deg_per_s},
+                       {"settle_s", tm.settle_s},
+                       {"shot_s", tm.shot_s}};
+    j["lens"] = {
+        {"hfov_deg", o.lens_hfov_deg}, {"vfov_deg", o.lens_vfov_deg}, {"overlap", o.overlap}};
+    j["panorama"] = {{"width", w}, {"height", w / 2}};
+    out << j.dump(2) << "\n";
+    return 0;
+  }
+  const YawPitch at = yawPitchFromDirection(vis->max_magnification_source);
+  fmt::print(out, "frames:    {} ({} rays, {} escaped, {:.0f} ms)\n", vis->frames, vis->samples,
+             vis->escaped, vis->ms);
+  fmt::print(out, "coverage:  {:.1f}% of the sphere{}\n", 100.0 * vis->coverage,
+             vis->full_sphere ? " (rays wind around the hole: every direction is seen)" : "");
+  fmt::print(out, "shots:     {} of {} for the full sphere (saves {}, {:.0f}%)\n", n, nf, nf - n,
+             100.0 * saving);
+  fmt::print(out,
+             "capture:   {:.1f} s (full sphere {:.1f} s; model {}: pan {} deg/s, tilt {} deg/s, "
+             "settle {} s, {} s a shot)\n",
+             t_plan, t_full, model, tm.pan_deg_per_s, tm.tilt_deg_per_s, tm.settle_s, tm.shot_s);
+  fmt::print(out,
+             "panorama:  {} x {} recommended{} (max magnification {:.1f} px/rad at yaw {:.1f}, "
+             "pitch {:.1f} deg)\n",
+             w, w / 2, vis->width_clamped ? " (clamped)" : "", vis->max_magnification,
+             radToDeg(at.yaw), radToDeg(at.pitch));
+  return 0;
+}
+
+}  // namespace relcam::cli::detail

@@ -1,0 +1,29 @@
+#pragma once
+// `relcam plan`: the capture a render job needs (docs/planning.md): the source directions its
+// frames sample (render/visibility.h), the shots that cover them (rig/capture_plan.h), the
+// predicted capture time and the panorama resolution at which the panorama stops limiting.
+#include <CLI/CLI.hpp>
+#include <iosfwd>
+#include <string>
+
+#include "metric_options.h"
+
+namespace relcam::cli::detail {
+
+struct PlanOptions {
+  MetricOptions metric;
+  std::string axis = "0,0", boost, camera = "pinhole", size = "1280x720", look = "0,0,0", keyframe,
+              rig, mask_png, plan_json;
+  double fov_deg = 90.0, budget_px = 0.05;
+  int frames = 0;
+  double lens_hfov_deg = 60.0, lens_vfov_deg = 45.0, overlap = 0.25;
+  double margin_deg = 0.5;
+  int mask_width = 1440;
+  bool json = false;
+};
+
+/// Adds the `plan` subcommand with its options bound to `o`.
+CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o);
+int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err);
+
+}  // namespace relcam::cli::detail

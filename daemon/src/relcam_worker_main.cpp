@@ -1,0 +1,3 @@
+#include "relcam/daemon/worker.h"
+
+int main() { return relcam::daemon::workerMain(0, 1); }

@@ -1,0 +1,573 @@
+#include "relcam/daemon/service.h"
+
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/epoll.h>
+#include <sys/inotify.h>
+#include <sys/signalfd.h>
+#include <sys/timerfd.h>
+#include <sys/wait.h>
+#include <systemd/sd-daemon.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <ctime>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <set>
+
+#include "relcam/common/yaml.h"
+#include "relcam/daemon/runner.h"
+#include "relcam/daemon/spool.h"
+
+namespace relcam::daemon {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string utcNow() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+class Service {
+ public:
+  explicit Service(const ServiceOptions& o) : opts_(o), cfg_(o.config) {}
+  ~Service() {
+    for (int fd : {epfd_, sfd_, ifd_, tfd_, to_worker_, from_worker_}) {
+      if (fd >= 0) ::close(fd);
+    }
+  }
+
+  int run();
+
+ private:
+  void log(int prio, const std::string& id, const std::string& msg) {
+    std::lock_guard lock(log_mutex_);
+    fmt::print(stderr, "<{}>relcamd: {}{}\n", prio, id.empty() ? "" : id + ": ", msg);
+    std::fflush(stderr);
+    if (!id.empty()) {
+      std::ofstream f(spool_->logFile(id), std::ios::app);
+      f << utcNow() << ' ' << msg << '\n';
+    }
+  }
+  Expected<void> setup();
+  void reload();
+  void notifyStatus();
+  void writeJobState(const std::string& id, const std::string& status, const Progress& p,
+                     const std::string& error = "");
+  /// Starts the next job if the worker is free. Returns false when there is none.
+  bool startNext();
+  void handleCancels();
+  nlohmann::json resultBase(const std::string& id, const std::string& status) const;
+
+  ServiceOptions opts_;
+  DaemonConfig cfg_;
+  std::optional<Spool> spool_;
+  int epfd_ = -1, sfd_ = -1, ifd_ = -1, tfd_ = -1;
+  int wd_new_ = -1, wd_cancel_ = -1;
+  bool stopping_ = false;
+  std::mutex log_mutex_;
+
+  // The worker process.
+  Expected<void> spawnWorker();
+  void onWorkerReadable();
+  void onWorkerLine(const nlohmann::json& ev);
+  void onWorkerGone();
+  void send(const nlohmann::json& cmd);
+  pid_t worker_pid_ = -1;
+  int to_worker_ = -1, from_worker_ = -1;
+  std::string worker_buf_;
+  std::map<std::string, int> crashes_;  ///< worker deaths per job
+  /// Jobs that could not be moved out of cur/ (a full disk, permissions): not retried in a loop.
+  std::set<std::string> stuck_;
+  std::map<std::string, int> priorities_;  ///< of queued jobs, read once each
+
+  bool busy_ = false;
+  bool cancel_ = false, stop_sent_ = false;
+  std::string current_id_, current_name_;
+  Progress progress_;
+  std::string started_utc_;
+};
+
+Expected<void> Service::setup() {
+  if (auto ok = cfg_.prepare(); !ok) return ok;
+  auto sp = Spool::open(cfg_.state_dir, true);
+  if (!sp) return std::unexpected(sp.error());
+  spool_.emplace(std::move(*sp));
+  spool_->cleanTmp(24 * 3600.0);
+
+  sigset_t mask;
+  sigemptyset(&mask);
+  sigaddset(&mask, SIGTERM);
+  sigaddset(&mask, SIGINT);
+  sigaddset(&mask, SIGHUP);
+  // Blocked before any thread starts, so the worker inherits the mask and only the signalfd
+  // sees them.
+  pthread_sigmask(SIG_BLOCK, &mask, nullptr);
+  sfd_ = signalfd(-1, &mask, SFD_CLOEXEC | SFD_NONBLOCK);
+  ifd_ = inotify_init1(IN_CLOEXEC | IN_NONBLOCK);
+  epfd_ = epoll_create1(EPOLL_CLOEXEC);
+  if (sfd_ < 0 || ifd_ < 0 || epfd_ < 0) {
+    return fail(ErrorCode::kIo, fmt::format("event setup: {}", std::strerror(errno)), errno);
+  }
+  wd_new_ = inotify_add_watch(ifd_, spool_->dir("spool/new").c_str(), IN_MOVED_TO | IN_CLOSE_WRITE);
+  wd_cancel_ =
+      inotify_add_watch(ifd_, spool_->dir("spool/cancel").c_str(), IN_MOVED_TO | IN_CLOSE_WRITE);
+  if (wd_new_ < 0 || wd_cancel_ < 0) {
+    return fail(ErrorCode::kIo, fmt::format("inotify: {}", std::strerror(errno)), errno);
+  }
+  for (int fd : {sfd_, ifd_}) {
+    epoll_event ev{};
+    ev.events = EPOLLIN;
+    ev.data.fd = fd;
+    epoll_ctl(epfd_, EPOLL_CTL_ADD, fd, &ev);
+  }
+  std::uint64_t usec = 0;
+  if (sd_watchdog_enabled(0, &usec) > 0 && usec > 0) {
+    tfd_ = timerfd_create(CLOCK_MONOTONIC, TFD_CLOEXEC | TFD_NONBLOCK);
+    itimerspec its{};
+    const std::uint64_t half = usec / 2;
+    its.it_interval.tv_sec = time_t(half / 1000000);
+    its.it_interval.tv_nsec = long((half % 1000000) * 1000);
+    its.it_value = its.it_interval;
+    timerfd_settime(tfd_, 0, &its, nullptr);
+    epoll_event ev{};
+    ev.events = EPOLLIN;
+    ev.data.fd = tfd_;
+    epoll_ctl(epfd_, EPOLL_CTL_ADD, tfd_, &ev);
+  }
+  return {};
+}
+
+void Service::reload() {
+  if (!opts_.config_path) {
+    log(6, "", "SIGHUP: no configuration file to re-read");
+    return;
+  }
+  sd_notify(0, "RELOADING=1");
+  auto c = loadDaemonConfig(*opts_.config_path);
+  if (c && c->state_dir != cfg_.state_dir) {
+    log(4, "", "SIGHUP: state_dir cannot change while running; restart relcamd");
+  } else if (c) {
+    if (auto ok = c->prepare(); ok) {
+      cfg_ = std::move(*c);
+      log(6, "", fmt::format("reloaded {}", cfg_.source));
+    } else {
+      log(3, "", fmt::format("SIGHUP: {} (keeping the old configuration)", ok.error().describe()));
+    }
+  } else {
+    log(3, "", fmt::format("SIGHUP: {} (keeping the old configuration)", c.error().describe()));
+  }
+  sd_notify(0, "READY=1");
+}
+
+void Service::notifyStatus() {
+  std::string status;
+  if (busy_) {
+    status = fmt::format("STATUS=job {}: {} {}/{} ({:.0f}%)", current_name_, progress_.stage,
+                         progress_.frames_done, progress_.frames_total, 100.0 * progress_.fraction);
+  } else {
+    status = fmt::format("STATUS=idle, {} queued", spool_->ids(JobPlace::kNew).size());
+  }
+  sd_notify(0, status.c_str());
+}
+
+void Service::writeJobState(const std::string& id, const std::string& status, const Progress& p,
+                            const std::string& error) {
+  nlohmann::json j = {{"id", id},
+                      {"status", status},
+                      {"stage", p.stage},
+                      {"frames_done", p.frames_done},
+                      {"frames_total", p.frames_total},
+                      {"fraction", p.fraction},
+                      {"updated_utc", utcNow()},
+                      {"output_dir", (cfg_.roots.output / id).string()}};
+  if (!error.empty()) j["error"] = error;
+  if (auto ok = writeState(spool_->stateFile(id), j); !ok) {
+    log(4, id, fmt::format("cannot write state: {}", ok.error().describe()));
+  }
+}
+
+nlohmann::json Service::resultBase(const std::string& id, const std::string& status) const {
+  return {{"id", id},
+          {"status", status},
+          {"output_dir", (cfg_.roots.output / id).string()},
+          {"finished_utc", utcNow()}};
+}
+
+Expected<void> Service::spawnWorker() {
+  int in_pipe[2], out_pipe[2];
+  if (::pipe2(in_pipe, O_CLOEXEC) != 0) {
+    return fail(ErrorCode::kIo, fmt::format("pipe: {}", std::strerror(errno)), errno);
+  }
+  if (::pipe2(out_pipe, O_CLOEXEC) != 0) {
+    const int err = errno;
+    ::close(in_pipe[0]);
+    ::close(in_pipe[1]);
+    return fail(ErrorCode::kIo, fmt::format("pipe: {}", std::strerror(err)), err);
+  }
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_adddup2(&fa, in_pipe[0], 0);
+  posix_spawn_file_actions_adddup2(&fa, out_pipe[1], 1);
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sigset_t none;
+  sigemptyset(&none);
+  posix_spawnattr_setsigmask(&attr, &none);
+  // Its own process group: a terminal's Ctrl-C reaches relcamd, which stops the worker cleanly.
+  posix_spawnattr_setpgroup(&attr, 0);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETPGROUP);
+  const std::string path = opts_.worker.string();
+  char* argv[] = {const_cast<char*>(path.c_str()), nullptr};
+  pid_t pid = -1;
+  const int rc = posix_spawn(&pid, path.c_str(), &fa, &attr, argv, environ);
+  posix_spawn_file_actions_destroy(&fa);
+  posix_spawnattr_destroy(&attr);
+  ::close(in_pipe[0]);
+  ::close(out_pipe[1]);
+  if (rc != 0) {
+    ::close(in_pipe[1]);
+    ::close(out_pipe[0]);
+    return fail(ErrorCode::kIo,
+                fmt::format("cannot start the worker {}: {}", path, std::strerror(rc)), rc);
+  }
+  worker_pid_ = pid;
+  to_worker_ = in_pipe[1];
+  from_worker_ = out_pipe[0];
+  worker_buf_.clear();
+  ::fcntl(from_worker_, F_SETFL, O_NONBLOCK);
+  epoll_event ev{};
+  ev.events = EPOLLIN;
+  ev.data.fd = from_worker_;
+  epoll_ctl(epfd_, EPOLL_CTL_ADD, from_worker_, &ev);
+  log(6, "", fmt::format("worker {} started (pid {})", path, pid));
+  return {};
+}
+
+void Service::send(const nlohmann::json& cmd) {
+  if (to_worker_ < 0) return;
+  const std::string line = cmd.dump() + "\n";
+  std::size_t off = 0;
+  while (off < line.size()) {
+    const ssize_t n = ::write(to_worker_, line.data() + off, line.size() - off);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return;  // the worker died: its EOF is handled by the loop
+    }
+    off += std::size_t(n);
+  }
+}
+
+bool Service::startNext() {
+  if (busy_ || stopping_) return busy_;
+  if (worker_pid_ < 0) {
+    if (auto ok = spawnWorker(); !ok) {
+      log(3, "", ok.error().describe());
+      return false;
+    }
+  }
+  // Interrupted jobs first (they were claimed before a crash), then the queue by priority.
+  std::string id;
+  auto cur = spool_->ids(JobPlace::kCur);
+  std::erase_if(cur, [this](const std::string& c) { return stuck_.contains(c); });
+  if (!cur.empty()) {
+    id = cur.front();
+    log(6, id, "resuming an interrupted job");
+  } else {
+    int best = -1000;
+    for (const std::string& cand : spool_->ids(JobPlace::kNew)) {
+      // Only the priority is read here; the worker parses and validates the whole job (and a
+      // bad file fails there with its file:line:column).
+      auto known = priorities_.find(cand);
+      if (known == priorities_.end()) {
+        int priority = 0;
+        if (auto root = yaml::parseFile(spool_->jobFile({cand, JobPlace::kNew}),
+                                        yaml::Limits{256u << 10, 8, 50000, 4096})) {
+          if (const yaml::Node* p = root->find("priority")) {
+            if (auto v = yaml::asInteger(*p, -100, 100)) priority = int(*v);
+          }
+        }
+        known = priorities_.emplace(cand, priority).first;
+      }
+      const int priority = known->second;
+      if (priority > best) {
+        best = priority;
+        id = cand;
+      }
+    }
+    if (id.empty()) return false;
+    priorities_.erase(id);
+    if (auto ok = spool_->claim(id); !ok) {
+      log(4, id, ok.error().describe());
+      return false;  // somebody moved it; the inotify event brings us back
+    }
+  }
+  busy_ = true;
+  current_id_ = id;
+  const auto dash = id.find('-', id.find('-') + 1);
+  current_name_ = dash == std::string::npos ? id : id.substr(dash + 1);
+  cancel_ = false;
+  stop_sent_ = false;
+  started_utc_ = utcNow();
+  progress_ = Progress{"load", 0, 0, 0.0};
+  writeJobState(id, "running", progress_);
+  std::vector<std::string> inputs;
+  for (const auto& r : cfg_.roots.inputs) inputs.push_back(r.string());
+  send({{"cmd", "run"},
+        {"id", id},
+        {"job_file", spool_->jobFile({id, JobPlace::kCur}).string()},
+        {"out_dir", (cfg_.roots.output / id).string()},
+        {"cache", (cfg_.cache_dir / "tables").string()},
+        {"threads", cfg_.threads},
+        {"inputs", inputs},
+        {"limits", limitsToJson(cfg_.limits)}});
+  notifyStatus();
+  return true;
+}
+
+void Service::onWorkerReadable() {
+  char chunk[8192];
+  while (true) {
+    const ssize_t n = ::read(from_worker_, chunk, sizeof chunk);
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
+    if (n <= 0) {
+      onWorkerGone();
+      return;
+    }
+    worker_buf_.append(chunk, std::size_t(n));
+    if (worker_buf_.size() > (16u << 20)) {
+      log(3, "", "the worker floods its pipe: restarting it");
+      ::kill(worker_pid_, SIGKILL);
+      onWorkerGone();
+      return;
+    }
+  }
+  std::size_t nl;
+  while ((nl = worker_buf_.find('\n')) != std::string::npos) {
+    auto j = nlohmann::json::parse(worker_buf_.substr(0, nl), nullptr, false);
+    worker_buf_.erase(0, nl + 1);
+    if (!j.is_discarded() && j.is_object()) onWorkerLine(j);
+  }
+}
+
+void Service::onWorkerLine(const nlohmann::json& ev) {
+  const std::string type = ev.value("event", "");
+  const std::string id = ev.value("id", "");
+  if (type == "ready") return;
+  if (!busy_ || id != current_id_) return;
+  if (type == "log") {
+    log(6, id, ev.value("msg", ""));
+    return;
+  }
+  if (type == "progress") {
+    progress_ = Progress{ev.value("stage", ""), ev.value("frames_done", 0),
+                         ev.value("frames_total", 0), ev.value("fraction", 0.0)};
+    writeJobState(id, "running", progress_);
+    notifyStatus();
+    return;
+  }
+  if (type != "end") return;
+  busy_ = false;
+  crashes_.erase(id);
+  const std::string status = ev.value("status", "failed");
+  auto res = resultBase(id, status);
+  res["started_utc"] = started_utc_;
+  if (ev.contains("job")) res["job"] = ev["job"];
+  if (ev.contains("result")) res["figures"] = ev["result"];
+  if (status == "failed") {
+    const auto& e = ev.contains("error") ? ev["error"] : nlohmann::json::object();
+    const std::string msg = e.value("message", "unknown error");
+    log(3, id, fmt::format("failed: {}", msg));
+    res["error"] = e;
+    if (auto ok = spool_->finish(id, JobPlace::kCur, false, res); !ok) {
+      log(3, id, ok.error().describe());
+      stuck_.insert(id);
+    }
+    writeJobState(id, "failed", progress_, msg);
+  } else if (status == "stopped" && cancel_) {
+    log(6, id, fmt::format("cancelled after {} frames", progress_.frames_done));
+    res["status"] = "cancelled";
+    (void)spool_->finish(id, JobPlace::kCur, false, res);
+    spool_->clearCancel(id);
+    writeJobState(id, "cancelled", progress_);
+  } else if (status == "stopped") {
+    // SIGTERM: the job stays in cur/ and resumes at the next start.
+    log(6, id,
+        fmt::format("interrupted after {} frames; resumes at the next start",
+                    progress_.frames_done));
+    writeJobState(id, "interrupted", progress_);
+  } else {
+    const auto& f = res.contains("figures") ? res["figures"] : nlohmann::json::object();
+    log(6, id,
+        fmt::format("done: {} frames in {:.0f} ms ({} tables built, {} from the cache)",
+                    f.value("frames_done", 0), f.value("total_ms", 0.0), f.value("tables_built", 0),
+                    f.value("tables_loaded", 0)));
+    if (f.contains("outputs")) res["outputs"] = f["outputs"];
+    if (auto ok = spool_->finish(id, JobPlace::kCur, true, res); !ok) {
+      log(3, id, ok.error().describe());
+      stuck_.insert(id);
+    }
+    writeJobState(id, "done", progress_);
+  }
+  current_id_.clear();
+}
+
+void Service::onWorkerGone() {
+  epoll_ctl(epfd_, EPOLL_CTL_DEL, from_worker_, nullptr);
+  ::close(from_worker_);
+  ::close(to_worker_);
+  from_worker_ = to_worker_ = -1;
+  int wstatus = 0;
+  ::waitpid(worker_pid_, &wstatus, 0);
+  const std::string how = WIFSIGNALED(wstatus)
+                              ? fmt::format("killed by signal {}", WTERMSIG(wstatus))
+                              : fmt::format("exit status {}", WEXITSTATUS(wstatus));
+  worker_pid_ = -1;
+  if (!busy_) {
+    if (!stopping_) log(4, "", fmt::format("the worker ended ({})", how));
+    return;
+  }
+  busy_ = false;
+  const std::string id = current_id_;
+  current_id_.clear();
+  const int n = ++crashes_[id];
+  if (n >= 3) {
+    log(3, id, fmt::format("the worker died {} times on this job ({}): failing it", n, how));
+    auto res = resultBase(id, "failed");
+    res["error"] = {{"code", "worker"},
+                    {"message", fmt::format("the worker died {} times ({})", n, how)}};
+    (void)spool_->finish(id, JobPlace::kCur, false, res);
+    writeJobState(id, "failed", progress_, res["error"]["message"]);
+    crashes_.erase(id);
+  } else {
+    log(4, id, fmt::format("the worker died ({}); restarting it to resume the job", how));
+    writeJobState(id, "interrupted", progress_);
+  }
+}
+
+void Service::handleCancels() {
+  for (const std::string& id : spool_->cancelRequests()) {
+    if (busy_ && id == current_id_) {
+      if (!cancel_) {
+        log(6, id, "cancel requested: stopping after the current frame");
+        cancel_ = true;
+        send({{"cmd", "stop"}});
+      }
+      continue;
+    }
+    if (spool_->claim(id)) {
+      log(6, id, "cancelled before it started");
+      (void)spool_->finish(id, JobPlace::kCur, false, resultBase(id, "cancelled"));
+      writeJobState(id, "cancelled", {});
+    }
+    spool_->clearCancel(id);
+  }
+}
+
+int Service::run() {
+  if (auto ok = setup(); !ok) {
+    fmt::print(stderr, "<3>relcamd: {}\n", ok.error().describe());
+    sd_notifyf(0, "STATUS=failed: %s\nERRNO=%d", ok.error().message.c_str(),
+               ok.error().sys_errno ? ok.error().sys_errno : 22);
+    return 1;
+  }
+  sd_notify(0, "READY=1");
+  log(6, "",
+      fmt::format("ready: spool {}, outputs {}, {} input root(s)", cfg_.state_dir.string(),
+                  cfg_.roots.output.string(), cfg_.roots.inputs.size()));
+  handleCancels();
+  startNext();
+  if (!busy_ && worker_pid_ < 0 && !opts_.exit_when_idle) {
+    // Start the worker now, so that the first job does not wait for its libraries to load.
+    if (auto ok = spawnWorker(); !ok) log(3, "", ok.error().describe());
+  }
+  notifyStatus();
+  while (true) {
+    if (!busy_ && (stopping_ || opts_.exit_when_idle)) {
+      if (stopping_ || !startNext()) break;
+    }
+    epoll_event evs[8];
+    const int n = epoll_wait(epfd_, evs, 8, -1);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      log(3, "", fmt::format("epoll: {}", std::strerror(errno)));
+      break;
+    }
+    bool rescan = false;
+    for (int i = 0; i < n; ++i) {
+      const int fd = evs[i].data.fd;
+      if (fd == sfd_) {
+        signalfd_siginfo si{};
+        while (::read(sfd_, &si, sizeof si) == ssize_t(sizeof si)) {
+          if (si.ssi_signo == SIGHUP) {
+            reload();
+          } else if (!stopping_) {
+            stopping_ = true;
+            sd_notify(0, "STOPPING=1");
+            log(6, "", busy_ ? "stopping after the current frame" : "stopping");
+            if (busy_ && !stop_sent_) {
+              stop_sent_ = true;
+              send({{"cmd", "stop"}});
+            }
+          }
+        }
+      } else if (fd == ifd_) {
+        alignas(inotify_event) char buf[4096];
+        ssize_t len;
+        while ((len = ::read(ifd_, buf, sizeof buf)) > 0) {
+          for (char* p = buf; p < buf + len;) {
+            auto* ev = reinterpret_cast<inotify_event*>(p);
+            if (ev->mask & IN_Q_OVERFLOW) log(4, "", "inotify queue overflow: rescanning");
+            p += sizeof(inotify_event) + ev->len;
+          }
+        }
+        rescan = true;
+      } else if (fd == tfd_) {
+        std::uint64_t ticks;
+        (void)!::read(tfd_, &ticks, sizeof ticks);
+        sd_notify(0, "WATCHDOG=1");
+      } else if (fd == from_worker_ && from_worker_ >= 0) {
+        onWorkerReadable();
+        rescan = !busy_;
+      }
+    }
+    if (rescan) {
+      handleCancels();
+      if (!busy_ && !stopping_ && !opts_.exit_when_idle) startNext();
+      notifyStatus();
+    }
+  }
+  if (worker_pid_ > 0) {
+    // Closing its stdin ends an idle worker.
+    ::close(to_worker_);
+    to_worker_ = -1;
+    int wstatus = 0;
+    ::waitpid(worker_pid_, &wstatus, 0);
+    worker_pid_ = -1;
+  }
+  log(6, "", "stopped");
+  return 0;
+}
+
+}  // namespace
+
+int runService(const ServiceOptions& options) {
+  Service s(options);
+  return s.run();
+}
+
+}  // namespace relcam::daemon

@@ -1,0 +1,19 @@
+# The daemon: job files, paths, the spool, the checkpointed runner (in-process) and relcamd
+# itself as a process (sd_notify, end to end, crash safety, hostile input).
+relcam_add_test(relcam_daemon_test LABELS unit
+  SOURCES job_test.cpp spool_test.cpp runner_test.cpp bad_jobs.cpp
+  LIBS relcam::daemon fmt::fmt)
+target_compile_definitions(relcam_daemon_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+relcam_add_test(relcamd_test LABELS daemon
+  SOURCES relcamd_test.cpp bad_jobs.cpp
+  LIBS relcam::cli fmt::fmt nlohmann_json::nlohmann_json)
+target_compile_definitions(relcamd_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(relcamd_test relcamd relcam-worker)
+
+# The unit file: systemd-analyze verify (any message on stderr fails) and the offline security
+# score, on a copy whose ExecStart= names this build's relcamd.
+add_test(NAME relcamd.unit
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_unit.sh ${PROJECT_SOURCE_DIR}/config/relcamd.service
+                 ${PROJECT_BINARY_DIR}/relcamd)
+set_tests_properties(relcamd.unit PROPERTIES LABELS "daemon")

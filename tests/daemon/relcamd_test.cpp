@@ -1,0 +1,534 @@
+// relcamd as a process: the sd_notify protocol without systemd, end to end through the spool,
+// cancel and priorities, hostile job files, and crash safety under SIGKILL at seeded points.
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/un.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <regex>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include "bad_jobs.h"
+#include "relcam/daemon/cli.h"
+#include "relcam/daemon/spool.h"
+
+extern char** environ;
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+double secondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+/// relcamd under test: its own state directory and configuration.
+class Relcamd {
+ public:
+  explicit Relcamd(const fs::path& dir) : dir_(dir) {
+    fs::create_directories(dir_);
+    std::ofstream(dir_ / "relcamd.yaml") << fmt::format(
+        "state_dir: {}\ninput_roots: [{}, {}]\nthreads: 1\n", (dir_ / "state").string(),
+        (fs::path(RELCAM_SOURCE_DIR) / "data").string(), (dir_ / "in").string());
+    fs::create_directories(dir_ / "in");
+    // The spool exists once relcamd has run (systemd's StateDirectory=); `relcam submit`
+    // refuses a missing one.
+    EXPECT_TRUE(relcam::daemon::Spool::open(state(), true));
+  }
+  ~Relcamd() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  fs::path config() const { return dir_ / "relcamd.yaml"; }
+  fs::path state() const { return dir_ / "state"; }
+  fs::path log() const { return dir_ / "relcamd.log"; }
+  pid_t pid() const { return pid_; }
+
+  void start(std::vector<std::string> extra = {}, std::vector<std::string> env = {}) {
+    std::vector<std::string> args = {std::string(RELCAM_BINARY_DIR) + "/relcamd", "--config",
+                                     config().string()};
+    args.insert(args.end(), extra.begin(), extra.end());
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    std::vector<std::string> envs;
+    for (char** e = environ; *e; ++e) {
+      const std::string s(*e);
+      if (!s.starts_with("NOTIFY_SOCKET=") && !s.starts_with("WATCHDOG_")) envs.push_back(s);
+    }
+    envs.insert(envs.end(), env.begin(), env.end());
+    std::vector<char*> envp;
+    for (auto& e : envs) envp.push_back(e.data());
+    envp.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 2, log().c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);
+    ASSERT_EQ(posix_spawn(&pid_, argv[0], &fa, nullptr, argv.data(), envp.data()), 0);
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  /// Waits for exit; returns the exit code (or -signal), or nullopt on timeout.
+  std::optional<int> wait(double timeout_s) {
+    const auto t0 = Clock::now();
+    do {
+      int st = 0;
+      const pid_t r = ::waitpid(pid_, &st, WNOHANG);
+      if (r == pid_) {
+        pid_ = -1;
+        return WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
+      }
+      if (timeout_s > 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    } while (secondsSince(t0) < timeout_s);
+    return std::nullopt;
+  }
+  void kill9() {
+    // The worker is relcamd's child and dies with it (PR_SET_PDEATHSIG): wait until it has.
+    const std::set<int> workers = workerPids();
+    ::kill(pid_, SIGKILL);
+    ::waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+    for (int w : workers) {
+      for (int i = 0; i < 500 && alive(w); ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  }
+  std::set<int> workerPids() const {
+    std::set<int> out;
+    const std::regex re(R"(worker .* started \(pid (\d+)\))");
+    std::string text = slurp(log());
+    for (std::sregex_iterator it(text.begin(), text.end(), re), end; it != end; ++it) {
+      out.insert(std::stoi((*it)[1]));
+    }
+    return out;
+  }
+  static bool alive(int pid) {
+    std::ifstream stat(fmt::format("/proc/{}/stat", pid));
+    std::string s;
+    if (!std::getline(stat, s)) return false;
+    const auto close = s.rfind(')');
+    return close != std::string::npos && close + 2 < s.size() && s[close + 2] != 'Z';
+  }
+
+  /// relcam CLI in-process.
+  int cli(std::vector<std::string> args, std::string* out_text = nullptr) {
+    std::vector<std::string> all = {"relcam"};
+    all.insert(all.end(), args.begin(), args.end());
+    all.push_back("--config");
+    all.push_back(config().string());
+    std::vector<const char*> argv;
+    for (auto& a : all) argv.push_back(a.c_str());
+    std::istringstream in;
+    std::ostringstream out, err;
+    const int rc = relcam::cli::runCli(int(argv.size()), argv.data(), in, out, err);
+    if (out_text) *out_text = out.str();
+    if (rc != 0) std::cerr << "relcam " << args[0] << ": " << err.str();
+    return rc;
+  }
+  std::string submit(const fs::path& job) {
+    std::string out;
+    EXPECT_EQ(cli({"submit", job.string()}, &out), 0);
+    while (!out.empty() && out.back() == '\n') out.pop_back();
+    return out;
+  }
+  nlohmann::json status(const std::string& id) {
+    std::string out;
+    if (cli({"status", id, "--json"}, &out) != 0) return {};
+    return nlohmann::json::parse(out, nullptr, false);
+  }
+  bool waitFor(const std::string& id, const std::string& want, double timeout_s) {
+    const auto t0 = Clock::now();
+    while (secondsSince(t0) < timeout_s) {
+      if (status(id).value("status", "") == want) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
+
+ private:
+  fs::path dir_;
+  pid_t pid_ = -1;
+};
+
+/// A NOTIFY_SOCKET listener that records each datagram with its sender's pid. It reads all the
+/// time, as systemd does: a sender blocks once max_dgram_qlen datagrams are unread.
+class NotifySocket {
+ public:
+  struct Message {
+    std::string text;
+    pid_t pid = 0;
+    double t = 0;
+  };
+  explicit NotifySocket(const fs::path& path) {
+    fd_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    sockaddr_un a{};
+    a.sun_family = AF_UNIX;
+    std::snprintf(a.sun_path, sizeof a.sun_path, "%s", path.c_str());
+    fs::remove(path);
+    EXPECT_EQ(::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+    int on = 1;
+    ::setsockopt(fd_, SOL_SOCKET, SO_PASSCRED, &on, sizeof on);
+    reader_ = std::thread([this] { readLoop(); });
+  }
+  ~NotifySocket() {
+    done_ = true;
+    reader_.join();
+    ::close(fd_);
+  }
+  /// Waits for the next datagram (after the last one returned) containing `needle`.
+  std::optional<Message> waitFor(const std::string& needle, double timeout_s) {
+    const auto t0 = Clock::now();
+    do {
+      {
+        std::lock_guard lock(mutex_);
+        for (; cursor_ < all_.size(); ++cursor_) {
+          if (all_[cursor_].text.find(needle) != std::string::npos) return all_[cursor_++];
+        }
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    } while (secondsSince(t0) < timeout_s);
+    return std::nullopt;
+  }
+  void resetClock() { start_ = Clock::now(); }
+  std::vector<Message> all() {
+    std::lock_guard lock(mutex_);
+    return all_;
+  }
+
+ private:
+  void readLoop() {
+    while (!done_) {
+      pollfd p{fd_, POLLIN, 0};
+      if (::poll(&p, 1, 20) <= 0) continue;
+      char buf[4096];
+      alignas(cmsghdr) char ctl[CMSG_SPACE(sizeof(ucred))];
+      iovec iov{buf, sizeof buf};
+      msghdr mh{};
+      mh.msg_iov = &iov;
+      mh.msg_iovlen = 1;
+      mh.msg_control = ctl;
+      mh.msg_controllen = sizeof ctl;
+      const ssize_t n = ::recvmsg(fd_, &mh, 0);
+      if (n <= 0) continue;
+      Message m{std::string(buf, std::size_t(n)), 0, secondsSince(start_)};
+      for (cmsghdr* c = CMSG_FIRSTHDR(&mh); c; c = CMSG_NXTHDR(&mh, c)) {
+        if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_CREDENTIALS) {
+          ucred cr{};
+          std::memcpy(&cr, CMSG_DATA(c), sizeof cr);
+          m.pid = cr.pid;
+        }
+      }
+      std::lock_guard lock(mutex_);
+      all_.push_back(std::move(m));
+    }
+  }
+  int fd_ = -1;
+  std::atomic<bool> done_{false};
+  std::thread reader_;
+  std::mutex mutex_;
+  Clock::time_point start_ = Clock::now();
+  std::vector<Message> all_;
+  std::size_t cursor_ = 0;
+};
+
+class RelcamdTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           fmt::format("relcamd-test-{}-{}", ::getpid(),
+                       ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(dir_);
+  }
+  fs::path writeJob(const std::string& name, const std::string& text) {
+    const fs::path p = dir_ / (name + ".yaml");
+    std::ofstream(p) << text;
+    return p;
+  }
+  fs::path dir_;
+};
+
+std::string smallJob(const std::string& name, int frames, int priority = 0, bool movie = false) {
+  return fmt::format(R"(version: 1
+name: {}
+priority: {}
+panorama: panoramas/forest.exr
+render:
+  metric: {{kind: schwarzschild, r_obs: 12}}
+  axis: {{yaw: 180}}
+  camera: {{width: 64, height: 36, fov_deg: 100}}
+sequence:
+  frames: {}
+  keyframes:
+    r_obs: [[0, 12], [1, 4]]
+outputs: {{png: true, exr: true, movie: {}}}
+)",
+                     name, priority, frames, movie ? "true" : "false");
+}
+
+TEST_F(RelcamdTest, NotifyProtocolReadyStatusWatchdogStopping) {
+  Relcamd d(dir_);
+  NotifySocket sock(dir_ / "notify.sock");
+  sock.resetClock();
+  d.start({}, {"NOTIFY_SOCKET=" + (dir_ / "notify.sock").string(), "WATCHDOG_USEC=200000"});
+  auto ready = sock.waitFor("READY=1", 10.0);
+  ASSERT_TRUE(ready) << slurp(d.log());
+  EXPECT_EQ(ready->pid, d.pid()) << "READY=1 must come from the main pid (NotifyAccess=main)";
+  std::cerr << fmt::format("[relcamd] spawn to READY=1: {:.1f} ms\n", ready->t * 1e3);
+  EXPECT_LT(ready->t, 2.0);
+  auto status = sock.waitFor("STATUS=", 5.0);
+  ASSERT_TRUE(status);
+  EXPECT_NE(status->text.find("idle"), std::string::npos) << status->text;
+  // WATCHDOG=1 every WatchdogSec/2 = 100 ms from the main loop.
+  auto w1 = sock.waitFor("WATCHDOG=1", 2.0);
+  auto w2 = sock.waitFor("WATCHDOG=1", 2.0);
+  auto w3 = sock.waitFor("WATCHDOG=1", 2.0);
+  ASSERT_TRUE(w1 && w2 && w3);
+  EXPECT_EQ(w3->pid, d.pid());
+  EXPECT_NEAR(w3->t - w2->t, 0.1, 0.08);
+  // A job's progress shows in STATUS=.
+  const std::string id = d.submit(writeJob("s", smallJob("s", 4)));
+  auto running = sock.waitFor("STATUS=job s:", 20.0);
+  ASSERT_TRUE(running) << slurp(d.log());
+  ASSERT_TRUE(d.waitFor(id, "done", 60.0)) << slurp(d.log());
+  ::kill(d.pid(), SIGTERM);
+  auto stopping = sock.waitFor("STOPPING=1", 5.0);
+  ASSERT_TRUE(stopping);
+  EXPECT_EQ(stopping->pid, d.pid());
+  EXPECT_EQ(d.wait(10.0), std::optional<int>(0)) << slurp(d.log());
+  // Every message came from the main pid, and the log uses sd-daemon priority prefixes.
+  for (const auto& m : sock.all()) EXPECT_EQ(m.pid, ready->pid) << m.text;
+  const std::string log = slurp(d.log());
+  EXPECT_NE(log.find("<6>relcamd: ready"), std::string::npos) << log;
+}
+
+TEST_F(RelcamdTest, EndToEndSubmitRunDoneWithResultAndLogs) {
+  Relcamd d(dir_);
+  d.start();
+  const std::string id = d.submit(writeJob("e2e", smallJob("e2e", 5, 0, true)));
+  ASSERT_TRUE(d.waitFor(id, "done", 120.0)) << slurp(d.log());
+  auto st = d.status(id);
+  EXPECT_EQ(st["frames_done"], 5);
+  const fs::path out = d.state() / "output" / id;
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_TRUE(fs::exists(out / fmt::format("frame_{:05d}.png", k)));
+    EXPECT_TRUE(fs::exists(out / fmt::format("frame_{:05d}.exr", k)));
+  }
+  EXPECT_GT(fs::file_size(out / "movie.mp4"), 1000u);
+  auto result = nlohmann::json::parse(slurp(d.state() / "spool/done" / (id + ".result.json")));
+  EXPECT_EQ(result["status"], "done");
+  EXPECT_EQ(result["outputs"].size(), 11u);
+  EXPECT_EQ(result["figures"]["frames_done"], 5);
+  EXPECT_EQ(result["job"]["frames"], 5);
+  std::string logs;
+  EXPECT_EQ(d.cli({"logs", id}, &logs), 0);
+  EXPECT_NE(logs.find("started: 5 frames"), std::string::npos) << logs;
+  std::string list;
+  EXPECT_EQ(d.cli({"list"}, &list), 0);
+  EXPECT_NE(list.find(id), std::string::npos);
+  EXPECT_NE(list.find("done"), std::string::npos);
+  ::kill(d.pid(), SIGTERM);
+  EXPECT_EQ(d.wait(10.0), std::optional<int>(0));
+}
+
+TEST_F(RelcamdTest, CancelPriorityAndSigtermResume) {
+  Relcamd d(dir_);
+  // Queued before the daemon runs: the high-priority job goes first.
+  const std::string low = d.submit(writeJob("low", smallJob("low", 3, -5)));
+  const std::string high = d.submit(writeJob("high", smallJob("high", 3, 50)));
+  const std::string doomed = d.submit(writeJob("doomed", smallJob("doomed", 3)));
+  ASSERT_EQ(d.cli({"cancel", "doomed"}), 0);
+  d.start();
+  ASSERT_TRUE(d.waitFor(low, "done", 120.0)) << slurp(d.log());
+  EXPECT_EQ(d.status(high).value("status", ""), "done");
+  EXPECT_EQ(d.status(doomed).value("status", ""), "cancelled");
+  const std::string log = slurp(d.log());
+  EXPECT_LT(log.find(high + ": started"), log.find(low + ": started")) << log;
+  EXPECT_EQ(log.find(doomed + ": started"), std::string::npos);
+
+  // A long job cancelled while it runs stops after its current frame.
+  const std::string longer = d.submit(writeJob("long", smallJob("long", 400)));
+  const auto t0 = Clock::now();
+  while (d.status(longer).value("frames_done", 0) < 2 && secondsSince(t0) < 60) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(d.cli({"cancel", longer}), 0);
+  ASSERT_TRUE(d.waitFor(longer, "cancelled", 30.0)) << slurp(d.log());
+  EXPECT_LT(d.status(longer).value("frames_done", 400), 400);
+
+  // SIGTERM mid-job: exit 0, the job stays claimed, and the next start finishes it.
+  const std::string resumed = d.submit(writeJob("resumed", smallJob("resumed", 60)));
+  const auto t1 = Clock::now();
+  while (d.status(resumed).value("frames_done", 0) < 2 && secondsSince(t1) < 60) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ::kill(d.pid(), SIGTERM);
+  EXPECT_EQ(d.wait(20.0), std::optional<int>(0)) << slurp(d.log());
+  const int at_stop = d.status(resumed).value("frames_done", 0);
+  EXPECT_EQ(d.status(resumed).value("status", ""), "interrupted");
+  EXPECT_LT(at_stop, 60);
+  d.start({"--exit-when-idle"});
+  EXPECT_EQ(d.wait(120.0), std::optional<int>(0)) << slurp(d.log());
+  EXPECT_EQ(d.status(resumed).value("status", ""), "done");
+  EXPECT_NE(slurp(d.log()).find(fmt::format("resuming at frame {}", at_stop)), std::string::npos)
+      << slurp(d.log());
+}
+
+TEST_F(RelcamdTest, HostileJobFilesFailClearlyAndTheDaemonKeepsServing) {
+  Relcamd d(dir_);
+  // Set up the spool, then drop the corpus straight into new/ (as a writer that skipped
+  // `relcam submit` would), with one good job last.
+  d.start({"--exit-when-idle"});
+  ASSERT_EQ(d.wait(30.0), std::optional<int>(0));
+  std::ofstream(dir_ / "in/pano.exr") << "x";
+  fs::create_symlink("/etc/passwd", dir_ / "in/escape.exr");
+  const auto cases = relcam::test::badJobs((dir_ / "in").string());
+  ASSERT_GE(cases.size(), 200u);
+  int i = 0;
+  for (const auto& c : cases) {
+    std::ofstream(d.state() / "spool/new" /
+                      fmt::format("20000101T000000{:03d}-000000-{}.yaml", i++ % 1000, c.name),
+                  std::ios::binary)
+        << c.text;
+  }
+  std::ofstream(d.state() / "spool/new/20991231T000000000-000000-good.yaml") << smallJob("good", 2);
+  const auto t0 = Clock::now();
+  d.start({"--exit-when-idle"});
+  EXPECT_EQ(d.wait(300.0), std::optional<int>(0)) << slurp(d.log());
+  std::cerr << fmt::format("[relcamd] {} hostile jobs rejected in {:.1f} s\n", cases.size(),
+                           secondsSince(t0));
+  int failed = 0;
+  for (const auto& e : fs::directory_iterator(d.state() / "spool/failed")) {
+    if (e.path().extension() != ".json") continue;
+    auto r = nlohmann::json::parse(slurp(e.path()), nullptr, false);
+    ASSERT_FALSE(r.is_discarded()) << e.path();
+    EXPECT_EQ(r.value("status", ""), "failed");
+    const std::string msg = r["error"].value("message", "");
+    EXPECT_FALSE(msg.empty()) << e.path();
+    EXPECT_NE(msg.find(".yaml"), std::string::npos) << e.path() << ": " << msg;
+    ++failed;
+  }
+  EXPECT_EQ(failed, int(cases.size()));
+  EXPECT_TRUE(fs::exists(d.state() / "spool/done/20991231T000000000-000000-good.result.json"));
+  EXPECT_TRUE(fs::is_empty(d.state() / "spool/new"));
+  EXPECT_TRUE(fs::is_empty(d.state() / "spool/cur"));
+  // The worker never crashed on any of them.
+  EXPECT_EQ(slurp(d.log()).find("the worker died"), std::string::npos);
+}
+
+TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
+  constexpr int kFrames = 30;
+  const std::string text = smallJob("crash", kFrames, 0, true);
+  // The uninterrupted run.
+  Relcamd ref(dir_ / "ref");
+  const std::string ref_id = ref.submit(writeJob("crash", text));
+  ref.start({"--exit-when-idle"});
+  const auto t_ref = Clock::now();
+  ASSERT_EQ(ref.wait(300.0), std::optional<int>(0)) << slurp(ref.log());
+  const double ref_s = secondsSince(t_ref);
+  const fs::path ref_out = ref.state() / "output" / ref_id;
+  std::map<std::string, std::string> reference;
+  for (const auto& e : fs::directory_iterator(ref_out)) {
+    const std::string name = e.path().filename().string();
+    if (name.front() != '.') reference[name] = slurp(e.path());
+  }
+  ASSERT_EQ(reference.size(), std::size_t(2 * kFrames + 1));  // PNG + EXR frames + movie
+
+  // The same job, killed with SIGKILL at 20 seeded points: each a progress mark (frames on
+  // disk, from the job's state file) plus a random delay, so kills land while tables are built,
+  // frames rendered and written, the checkpoint renamed, the movie encoded, or the worker starts.
+  Relcamd d(dir_ / "crash");
+  const std::string id = d.submit(writeJob("crash", text));
+  const fs::path out = d.state() / "output" / id;
+  std::mt19937 rng(20261213);
+  // Each kill waits for 0 to 2 more frames on disk (the checkpoint, the truth after a crash)
+  // than the last, then a random 0-15 ms: kills land in the worker's start-up, table builds,
+  // renders, writes and renames, and the movie.
+  std::discrete_distribution<int> more({2, 4, 3});
+  std::uniform_real_distribution<double> extra(0.0, 0.015);
+  auto framesOnDisk = [&] {
+    auto j = nlohmann::json::parse(slurp(out / ".checkpoint.json"), nullptr, false);
+    return j.is_discarded() ? 0 : j.value("frames_done", 0);
+  };
+  std::map<std::string, int> stages;
+  int kills = 0;
+  for (int k = 0; k < 20; ++k) {
+    const int target = framesOnDisk() + more(rng);
+    d.start({"--exit-when-idle"});
+    const auto t0 = Clock::now();
+    while (framesOnDisk() < target && secondsSince(t0) < 60 && !d.wait(0.0)) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(extra(rng)));
+    if (d.wait(0.0)) continue;  // it finished first: nothing left to kill
+    d.kill9();
+    ++kills;
+    auto st = d.status(id);
+    stages[st.value("stage", "queued")]++;
+    std::cerr << fmt::format("[relcamd] kill {}: {} frames on disk, stage {}\n", k, framesOnDisk(),
+                             st.value("stage", "queued"));
+    // No partial file is ever visible under an output name.
+    if (fs::exists(out)) {
+      for (const auto& e : fs::directory_iterator(out)) {
+        const std::string name = e.path().filename().string();
+        if (name.front() == '.') continue;
+        ASSERT_TRUE(reference.contains(name)) << "unexpected output " << name;
+        ASSERT_TRUE(slurp(e.path()) == reference[name]) << name << " differs after kill " << k;
+      }
+    }
+    // The job is in exactly one place.
+    int places = 0;
+    for (const char* p : {"new", "cur", "done", "failed"}) {
+      places += fs::exists(d.state() / "spool" / p / (id + ".yaml"));
+    }
+    ASSERT_EQ(places, 1) << "after kill " << k;
+  }
+  std::string seen;
+  for (const auto& [s, n] : stages) seen += fmt::format(" {}:{}", s, n);
+  std::cerr << fmt::format("[relcamd] {} kills (reference run {:.2f} s); stage at kill:{}\n", kills,
+                           ref_s, seen);
+  EXPECT_GE(kills, 18);
+  EXPECT_GE(stages["frames"], 10);
+  // Finish, and compare everything.
+  d.start({"--exit-when-idle"});
+  ASSERT_EQ(d.wait(300.0), std::optional<int>(0)) << slurp(d.log());
+  ASSERT_EQ(d.status(id).value("status", ""), "done") << slurp(d.log());
+  int compared = 0;
+  for (const auto& [name, bytes] : reference) {
+    ASSERT_TRUE(fs::exists(out / name)) << name;
+    EXPECT_TRUE(slurp(out / name) == bytes) << name << " differs from the uninterrupted run";
+    ++compared;
+  }
+  EXPECT_EQ(compared, 2 * kFrames + 1);
+}
+
+}  // namespace
