@@ -44,6 +44,16 @@ add_subdirectory(render)
 add_subdirectory(rig)
 add_subdirectory(daemon)
 
+# `cpack -G DEB`: a Debian package of the installed tree (docs/jobs.md, "Install").
+set(CPACK_PACKAGE_NAME relcam)
+set(CPACK_PACKAGE_CONTACT "relcam developers <relcam@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "relativistic views of real places: capture, stitch, render")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_DEPENDS "ffmpeg, systemd")
+set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA "")
+include(CPack)
+
 if(RELCAM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

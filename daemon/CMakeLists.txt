@@ -44,3 +44,40 @@ target_link_options(relcamd PRIVATE -Wl,--as-needed)
 add_executable(relcam-worker src/relcam_worker_main.cpp)
 target_link_libraries(relcam-worker PRIVATE relcam::daemon relcam_warnings)
 set_target_properties(relcamd relcam-worker PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+# Installation (docs/jobs.md, "Install"): binaries, the worker, the unit with this prefix's
+# paths, sysusers.d / tmpfiles.d entries, the udev rule, the configuration, data and examples.
+include(GNUInstallDirs)
+set(RELCAM_WORKER_INSTALLED ${CMAKE_INSTALL_FULL_LIBEXECDIR}/relcam/relcam-worker)
+target_compile_definitions(relcam_daemon_core PRIVATE
+  RELCAM_WORKER_INSTALLED="${RELCAM_WORKER_INSTALLED}"
+  RELCAM_CONFIG_INSTALLED="${CMAKE_INSTALL_FULL_SYSCONFDIR}/relcam/relcamd.yaml")
+install(TARGETS relcam relcamd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS relcam-worker RUNTIME DESTINATION ${CMAKE_INSTALL_LIBEXECDIR}/relcam)
+# The unit and the configuration name the install prefix's paths, substituted at install time
+# so that `cmake --install --prefix P` and CPack's /usr both get their own.
+install(CODE "
+  set(prefix \"\${CMAKE_INSTALL_PREFIX}\")
+  if(prefix STREQUAL \"/usr\")
+    set(etc /etc)
+  else()
+    set(etc \"\${prefix}/etc\")
+  endif()
+  file(READ \"${PROJECT_SOURCE_DIR}/config/relcamd.service\" unit)
+  string(REPLACE \"/usr/bin/relcamd\" \"\${prefix}/${CMAKE_INSTALL_BINDIR}/relcamd\" unit \"\${unit}\")
+  string(REPLACE \"/etc/relcam/\" \"\${etc}/relcam/\" unit \"\${unit}\")
+  file(WRITE \"\$ENV{DESTDIR}\${prefix}/lib/systemd/system/relcamd.service\" \"\${unit}\")
+  file(READ \"${PROJECT_SOURCE_DIR}/config/relcamd.yaml\" conf)
+  string(REPLACE \"/usr/share/relcam\" \"\${prefix}/${CMAKE_INSTALL_DATADIR}/relcam\" conf \"\${conf}\")
+  file(WRITE \"\$ENV{DESTDIR}\${etc}/relcam/relcamd.yaml\" \"\${conf}\")
+  message(STATUS \"Installing: \$ENV{DESTDIR}\${prefix}/lib/systemd/system/relcamd.service, \${etc}/relcam/relcamd.yaml\")
+")
+install(FILES ${PROJECT_SOURCE_DIR}/config/sysusers.d/relcam.conf DESTINATION lib/sysusers.d)
+install(FILES ${PROJECT_SOURCE_DIR}/config/tmpfiles.d/relcam.conf DESTINATION lib/tmpfiles.d)
+install(FILES ${PROJECT_SOURCE_DIR}/config/70-relcam.rules DESTINATION lib/udev/rules.d)
+install(FILES ${PROJECT_SOURCE_DIR}/config/rig-sim.yaml ${PROJECT_SOURCE_DIR}/config/rig-maestro-uvc.yaml
+        DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/relcam)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/data/panoramas DESTINATION ${CMAKE_INSTALL_DATADIR}/relcam)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/config/jobs DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES ${PROJECT_SOURCE_DIR}/docs/jobs.md ${PROJECT_SOURCE_DIR}/README.md
+        DESTINATION ${CMAKE_INSTALL_DOCDIR})

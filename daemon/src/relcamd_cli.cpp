@@ -31,7 +31,7 @@ int relcamdMain(int argc, const char* const* argv) {
                "exit 0 once the queue is empty (batch use) instead of waiting for jobs");
   app.add_option("--worker", worker,
                  "the relcam-worker executable (default: beside relcamd, else "
-                 "/usr/libexec/relcam/relcam-worker)");
+                 "the installed libexec/relcam/relcam-worker)");
   app.add_flag("--check-config", check, "validate the configuration, print it and exit");
   try {
     app.parse(argc, argv);
@@ -39,8 +39,8 @@ int relcamdMain(int argc, const char* const* argv) {
     return app.exit(e) == 0 ? 0 : 2;
   }
   ServiceOptions so;
-  if (config.empty() && std::filesystem::exists("/etc/relcam/relcamd.yaml")) {
-    config = "/etc/relcam/relcamd.yaml";
+  for (const char* installed : {RELCAM_CONFIG_INSTALLED, "/etc/relcam/relcamd.yaml"}) {
+    if (config.empty() && std::filesystem::exists(installed)) config = installed;
   }
   if (!config.empty()) {
     auto c = loadDaemonConfig(config);
@@ -66,9 +66,16 @@ int relcamdMain(int argc, const char* const* argv) {
   if (worker.empty()) {
     std::error_code ec;
     const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
-    const auto beside = self.parent_path() / "relcam-worker";
-    worker = !ec && std::filesystem::exists(beside) ? beside.string()
-                                                    : "/usr/libexec/relcam/relcam-worker";
+    // Beside relcamd (a build tree), in the prefix it was installed to, or where it was built for.
+    worker = RELCAM_WORKER_INSTALLED;
+    for (const auto& candidate :
+         {self.parent_path() / "relcam-worker",
+          self.parent_path().parent_path() / "libexec/relcam/relcam-worker"}) {
+      if (!ec && std::filesystem::exists(candidate)) {
+        worker = candidate.string();
+        break;
+      }
+    }
   }
   so.worker = worker;
   if (check) {

@@ -89,6 +89,26 @@ std::string frameFileName(int k, std::string_view ext) {
   return fmt::format("frame_{:05d}.{}", k, ext);
 }
 
+Expected<render::FrameRenderer*> RendererCache::get(const Job& job, const std::string& key,
+                                                    const render::FrameRenderer::Options& o) {
+  const std::string full =
+      fmt::format("{}|{}|{}|{}|{}|{}", key, int(o.backend), o.rasterizer_threads, o.cpu_threads,
+                  o.reference_samples, o.table_cache_dir.string());
+  if (renderer_ && full == key_) {
+    ++hits_;
+    return renderer_.get();
+  }
+  renderer_.reset();
+  auto pano =
+      render::loadPanoramaSource(job.panorama_path ? job.panorama_path->string() : job.panorama);
+  if (!pano) return std::unexpected(pano.error());
+  auto r = render::FrameRenderer::create(std::move(*pano), o);
+  if (!r) return std::unexpected(r.error());
+  renderer_ = std::move(*r);
+  key_ = full;
+  return renderer_.get();
+}
+
 nlohmann::json RunResult::toJson() const {
   return {{"completed", completed},         {"frames_done", frames_done},
           {"resumed_from", resumed_from},   {"tables_built", tables_built},
@@ -161,16 +181,15 @@ Expected<RunResult> runJob(const Job& job, const RunOptions& o) {
 
   const int total_steps = job.frames + (job.outputs.movie ? std::max(1, job.frames / 10) : 0);
   if (start < job.frames) {
-    auto pano =
-        render::loadPanoramaSource(job.panorama_path ? job.panorama_path->string() : job.panorama);
-    if (!pano) return std::unexpected(pano.error());
     render::FrameRenderer::Options ro;
     ro.backend = job.backend;
     ro.rasterizer_threads = o.threads;
     ro.cpu_threads = o.threads;
     ro.reference_samples = job.reference_samples;
     ro.table_cache_dir = o.table_cache;
-    auto renderer = render::FrameRenderer::create(std::move(*pano), ro);
+    RendererCache local;
+    RendererCache& cache = o.renderers ? *o.renderers : local;
+    auto renderer = cache.get(job, job.panorama + "|" + pano_hash, ro);
     if (!renderer) return std::unexpected(renderer.error());
     const render::PngOptions png{job.outputs.exposure, job.outputs.tone_map};
     std::string last_table;

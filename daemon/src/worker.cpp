@@ -109,6 +109,7 @@ class Worker {
     ro.table_cache = cmd.value("cache", "");
     ro.threads = cmd.value("threads", 0);
     ro.should_stop = [this] { return stop_.load(); };
+    ro.renderers = &renderers_;
     ro.progress = [&](const Progress& p) {
       emit({{"event", "progress"},
             {"id", id},
@@ -138,6 +139,7 @@ class Worker {
   std::deque<nlohmann::json> queue_;
   bool eof_ = false;
   std::atomic<bool> stop_{false};
+  RendererCache renderers_;
 };
 
 }  // namespace

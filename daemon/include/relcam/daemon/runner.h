@@ -12,6 +12,7 @@
 #include <atomic>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
@@ -28,6 +29,21 @@ struct Progress {
   double fraction = 0.0;  ///< of the whole job, [0, 1]
 };
 
+/// Keeps the last job's renderer (its panorama, OpenGL context and compiled shaders) for the
+/// next job that uses the same panorama content and backend: a queue of small jobs then pays
+/// the panorama load and the context set-up once. Not thread-safe; one per worker.
+class RendererCache {
+ public:
+  [[nodiscard]] Expected<render::FrameRenderer*> get(const Job& job, const std::string& key,
+                                                     const render::FrameRenderer::Options& o);
+  [[nodiscard]] int hits() const { return hits_; }
+
+ private:
+  std::string key_;
+  std::unique_ptr<render::FrameRenderer> renderer_;
+  int hits_ = 0;
+};
+
 struct RunOptions {
   std::filesystem::path out_dir;
   std::filesystem::path table_cache;  ///< empty: no table cache on disk
@@ -37,6 +53,8 @@ struct RunOptions {
   /// Polled between frames: true stops the run at the next checkpoint.
   std::function<bool()> should_stop;
   std::function<void(std::string_view)> log;
+  /// Reuses renderers across jobs (the worker's); nullptr: a fresh one per run.
+  RendererCache* renderers = nullptr;
 };
 
 struct RunResult {
