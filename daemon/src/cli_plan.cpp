@@ -6,12 +6,15 @@
 #include <charconv>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <optional>
 #include <ostream>
 #include <sstream>
 #include <vector>
 
+#include "cli_view.h"
 #include "relcam/common/atomic_file.h"
+#include "relcam/daemon/job.h"
 #include "relcam/render/image.h"
 #include "relcam/render/keyframes.h"
 #include "relcam/render/visibility.h"
@@ -21,82 +24,6 @@
 namespace relcam::cli::detail {
 
 namespace {
-
-Expected<std::vector<double>> numbers(const std::string& text, std::size_t min_n, std::size_t max_n,
-                                      const char* what) {
-  std::vector<double> v;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    double x = 0;
-    auto [p, ec] = std::from_chars(item.data(), item.data() + item.size(), x);
-    if (ec != std::errc() || p != item.data() + item.size() || !std::isfinite(x)) {
-      return fail(ErrorCode::kInvalidArgument,
-                  fmt::format("{} '{}': '{}' is not a number", what, text, item));
-    }
-    v.push_back(x);
-  }
-  if (v.size() < min_n || v.size() > max_n) {
-    return fail(ErrorCode::kInvalidArgument,
-                fmt::format("{} '{}' needs {} to {} numbers", what, text, min_n, max_n));
-  }
-  return v;
-}
-
-/// The frame the render options describe, as `relcam render` builds it (before keyframes).
-Expected<render::FrameRenderer::Frame> planFrame(const PlanOptions& o) {
-  render::FrameRenderer::Frame f;
-  auto params = o.metric.params();
-  if (!params) return std::unexpected(params.error());
-  f.view.metric = *params;
-  auto method = physics::parseMapMethod(o.metric.integrator);
-  if (!method) return std::unexpected(method.error());
-  f.method = *method;
-  auto axis = numbers(o.axis, 2, 2, "--axis");
-  if (!axis) return std::unexpected(axis.error());
-  f.view.axis_yaw = degToRad((*axis)[0]);
-  f.view.axis_pitch = degToRad((*axis)[1]);
-  if (!o.boost.empty()) {
-    auto b = numbers(o.boost, 3, 3, "--boost");
-    if (!b) return std::unexpected(b.error());
-    if (!((*b)[0] > -1.0 && (*b)[0] < 1.0)) {
-      return fail(ErrorCode::kInvalidArgument, "--boost: BETA must be in (-1, 1)");
-    }
-    f.view.boost =
-        render::Boost{(*b)[0], directionFromYawPitch(degToRad((*b)[1]), degToRad((*b)[2]))};
-  }
-  auto proj = render::parseProjection(o.camera);
-  if (!proj) return std::unexpected(proj.error());
-  int w = 0, h = 0;
-  const auto x = o.size.find('x');
-  bool size_ok = false;
-  if (x != std::string::npos) {
-    auto r1 = std::from_chars(o.size.data(), o.size.data() + x, w);
-    auto r2 = std::from_chars(o.size.data() + x + 1, o.size.data() + o.size.size(), h);
-    size_ok = r1.ec == std::errc() && r1.ptr == o.size.data() + x && r2.ec == std::errc() &&
-              r2.ptr == o.size.data() + o.size.size() && w > 0 && h > 0 && w <= 16384 && h <= 16384;
-  }
-  if (!size_ok) {
-    return fail(ErrorCode::kInvalidArgument,
-                fmt::format("--size '{}': expected WxH, each in 1..16384", o.size));
-  }
-  auto look = numbers(o.look, 2, 3, "--look");
-  if (!look) return std::unexpected(look.error());
-  auto& cam = f.settings.camera;
-  cam.projection = *proj;
-  cam.width = w;
-  cam.height = h;
-  cam.fov_deg = *proj == render::Projection::kEquirect ? 360.0 : o.fov_deg;
-  cam.yaw = degToRad((*look)[0]);
-  cam.pitch = degToRad((*look)[1]);
-  cam.roll = look->size() > 2 ? degToRad((*look)[2]) : 0.0;
-  if (auto ok = cam.validate(); !ok) return std::unexpected(ok.error());
-  if (!(o.budget_px > 0.0 && o.budget_px <= 10.0)) {
-    return fail(ErrorCode::kInvalidArgument, "--budget-px must be in (0, 10]");
-  }
-  f.budget_px = o.budget_px;
-  return f;
-}
 
 /// The mask as a PNG: white where a shot is needed.
 Expected<void> writeMaskPng(const std::string& path, const SphereMask& m) {
@@ -120,6 +47,8 @@ CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
       "Plan the capture a render needs: the source directions its frames sample, the shots that "
       "cover them, the capture time and the panorama resolution (docs/planning.md). Takes the "
       "render options (no panorama). Angles in degrees.");
+  p->add_option("JOB", o.job,
+                "a job file (docs/jobs.md): plan for its frames instead of the render options");
   o.metric.add(*p);
   p->add_option("--axis", o.axis, "YAW,PITCH: the metric's axis in the scene (default 0,0)");
   p->add_option("--boost", o.boost, "BETA,YAW,PITCH: the observer's own velocity (|BETA| < 1)");
@@ -155,16 +84,33 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     fmt::print(err, "relcam plan: {}\n", e.describe());
     return 2;
   };
-  auto base = planFrame(o);
-  if (!base) return usage(base.error());
-  std::optional<render::Keyframes> keys;
-  if (!o.keyframe.empty()) {
-    auto k = render::parseKeyframes(o.keyframe);
-    if (!k) return usage(k.error());
-    keys = std::move(*k);
+  Expected<std::vector<render::FrameRenderer::Frame>> frames =
+      std::vector<render::FrameRenderer::Frame>{};
+  if (!o.job.empty()) {
+    // The job's own frames, with its keyframes; its paths confined as `relcam run` does.
+    daemon::Roots roots;
+    roots.inputs = {std::filesystem::absolute(o.job).parent_path(), RELCAM_DATA_DIR};
+    auto resolved = roots.resolved();
+    if (!resolved) return usage(resolved.error());
+    auto job = daemon::loadJob(o.job, *resolved, daemon::JobLimits{});
+    if (!job) return usage(job.error());
+    for (int k = 0; k < job->frames; ++k) {
+      auto f = job->frameAt(k);
+      if (!f) return usage(f.error());
+      frames->push_back(std::move(*f));
+    }
+  } else {
+    auto base = viewFrame(o);
+    if (!base) return usage(base.error());
+    std::optional<render::Keyframes> keys;
+    if (!o.keyframe.empty()) {
+      auto k = render::parseKeyframes(o.keyframe);
+      if (!k) return usage(k.error());
+      keys = std::move(*k);
+    }
+    frames = render::sequenceFrames(*base, keys ? &*keys : nullptr, o.frames);
+    if (!frames) return usage(frames.error());
   }
-  auto frames = render::sequenceFrames(*base, keys ? &*keys : nullptr, o.frames);
-  if (!frames) return usage(frames.error());
   rig::CaptureTimeModel tm;
   std::string model = "default";
   if (!o.rig.empty()) {

@@ -13,7 +13,7 @@ namespace relcam::cli::detail {
 struct PlanOptions {
   MetricOptions metric;
   std::string axis = "0,0", boost, camera = "pinhole", size = "1280x720", look = "0,0,0", keyframe,
-              rig, mask_png, plan_json;
+              rig, mask_png, plan_json, job;
   double fov_deg = 90.0, budget_px = 0.05;
   int frames = 0;
   double lens_hfov_deg = 60.0, lens_vfov_deg = 45.0, overlap = 0.25;

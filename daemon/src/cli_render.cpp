@@ -13,6 +13,7 @@
 #include <sstream>
 #include <vector>
 
+#include "cli_view.h"
 #include "relcam/render/keyframes.h"
 #include "relcam/render/movie.h"
 #include "relcam/render/pipeline.h"
@@ -25,43 +26,6 @@ using render::Rgba;
 
 namespace {
 
-Expected<std::vector<double>> parseList(const std::string& text, std::size_t min_n,
-                                        std::size_t max_n, const char* what) {
-  std::vector<double> v;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    double x = 0;
-    auto [p, ec] = std::from_chars(item.data(), item.data() + item.size(), x);
-    if (ec != std::errc() || p != item.data() + item.size() || !std::isfinite(x)) {
-      return fail(ErrorCode::kInvalidArgument,
-                  fmt::format("{} '{}': '{}' is not a number", what, text, item));
-    }
-    v.push_back(x);
-  }
-  if (v.size() < min_n || v.size() > max_n) {
-    return fail(
-        ErrorCode::kInvalidArgument,
-        fmt::format("{} '{}' needs {} to {} comma-separated numbers", what, text, min_n, max_n));
-  }
-  return v;
-}
-
-Expected<std::pair<int, int>> parseSize(const std::string& s) {
-  const auto x = s.find('x');
-  int w = 0, h = 0;
-  if (x != std::string::npos) {
-    auto r1 = std::from_chars(s.data(), s.data() + x, w);
-    auto r2 = std::from_chars(s.data() + x + 1, s.data() + s.size(), h);
-    if (r1.ec == std::errc() && r1.ptr == s.data() + x && r2.ec == std::errc() &&
-        r2.ptr == s.data() + s.size() && w > 0 && h > 0 && w <= 16384 && h <= 16384) {
-      return std::pair{w, h};
-    }
-  }
-  return fail(ErrorCode::kInvalidArgument,
-              fmt::format("--size '{}': expected WxH, each in 1..16384", s));
-}
-
 /// Everything of a frame that the options fix, before keyframes apply.
 struct BaseFrame {
   render::FrameRenderer::Frame frame;
@@ -69,74 +33,20 @@ struct BaseFrame {
 
 Expected<BaseFrame> baseFrame(const RenderOptions& o) {
   BaseFrame b;
+  auto view = viewFrame(o);
+  if (!view) return std::unexpected(view.error());
+  b.frame = std::move(*view);
   auto& f = b.frame;
-  auto params = o.metric.params();
-  if (!params) return std::unexpected(params.error());
-  f.view.metric = *params;
-  auto method = physics::parseMapMethod(o.metric.integrator);
-  if (!method) return std::unexpected(method.error());
-  f.method = *method;
-  auto axis = parseList(o.axis, 2, 2, "--axis");
-  if (!axis) return std::unexpected(axis.error());
-  f.view.axis_yaw = degToRad((*axis)[0]);
-  f.view.axis_pitch = degToRad((*axis)[1]);
-  if (!o.boost.empty()) {
-    auto bst = parseList(o.boost, 3, 3, "--boost");
-    if (!bst) return std::unexpected(bst.error());
-    if (!((*bst)[0] > -1.0 && (*bst)[0] < 1.0)) {
-      return fail(ErrorCode::kInvalidArgument, "--boost: BETA must be in (-1, 1)");
-    }
-    f.view.boost =
-        render::Boost{(*bst)[0], directionFromYawPitch(degToRad((*bst)[1]), degToRad((*bst)[2]))};
-  }
-  auto proj = render::parseProjection(o.camera);
-  if (!proj) return std::unexpected(proj.error());
-  auto size = parseSize(o.size);
-  if (!size) return std::unexpected(size.error());
-  auto look = parseList(o.look, 2, 3, "--look");
-  if (!look) return std::unexpected(look.error());
-  auto& cam = f.settings.camera;
-  cam.projection = *proj;
-  cam.width = size->first;
-  cam.height = size->second;
-  cam.fov_deg = *proj == render::Projection::kEquirect ? 360.0 : o.fov_deg;
-  cam.yaw = degToRad((*look)[0]);
-  cam.pitch = degToRad((*look)[1]);
-  cam.roll = look->size() > 2 ? degToRad((*look)[2]) : 0.0;
-  if (auto ok = cam.validate(); !ok) return std::unexpected(ok.error());
   auto filter = render::parseFilter(o.filter);
   if (!filter) return std::unexpected(filter.error());
   f.settings.filter = *filter;
-  auto ns = parseList(o.no_source, 3, 4, "--no-source");
+  auto ns = parseNumberList(o.no_source, 3, 4, "--no-source");
   if (!ns) return std::unexpected(ns.error());
   f.settings.no_source = Rgba(float((*ns)[0]), float((*ns)[1]), float((*ns)[2]),
                               ns->size() > 3 ? float((*ns)[3]) : 1.0f);
-  if (!(o.budget_px > 0.0 && o.budget_px <= 10.0)) {
-    return fail(ErrorCode::kInvalidArgument, "--budget-px must be in (0, 10]");
-  }
-  f.budget_px = o.budget_px;
   f.settings.doppler = o.doppler;
   f.settings.searchlight = !o.no_searchlight;
   return b;
-}
-
-render::Metadata frameMetadata(const render::FrameRenderer::Frame& f,
-                               const render::FrameRenderer::FrameReport& rep,
-                               const std::string& panorama) {
-  const auto& c = f.settings.camera;
-  return {
-      {"metric", f.view.metric.describe()},
-      {"axis_deg", fmt::format("{},{}", radToDeg(f.view.axis_yaw), radToDeg(f.view.axis_pitch))},
-      {"boost", f.view.boost ? fmt::format("{}", f.view.boost->beta) : "none"},
-      {"camera", fmt::format("{} {}x{} fov {} deg look {},{},{} deg",
-                             render::projectionName(c.projection), c.width, c.height, c.fov_deg,
-                             radToDeg(c.yaw), radToDeg(c.pitch), radToDeg(c.roll))},
-      {"filter", render::filterName(f.settings.filter)},
-      {"budget_px", fmt::format("{}", f.budget_px)},
-      {"map_method", rep.table.method},
-      {"table_hash", rep.table.param_hash.empty() ? "none" : rep.table.param_hash},
-      {"backend", rep.backend},
-      {"panorama", panorama}};
 }
 
 }  // namespace
@@ -298,7 +208,8 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
       fmt::print(err, "relcam render: {}\n", img.error().describe());
       return 1;
     }
-    if (auto ok = render::writeImage(o.out, *img, frameMetadata(base->frame, rep, o.panorama), png);
+    if (auto ok = render::writeImage(o.out, *img,
+                                     render::frameMetadata(base->frame, rep, o.panorama), png);
         !ok) {
       fmt::print(err, "relcam render: {}\n", ok.error().describe());
       return 1;

@@ -63,24 +63,13 @@ std::string fileDateTime(const std::optional<fs::path>& p) {
 
 render::Metadata frameMetadata(const Job& job, const render::FrameRenderer::Frame& f,
                                const render::FrameRenderer::FrameReport& rep, int k) {
-  const auto& c = f.settings.camera;
-  // Only what the frame depends on, so a re-render writes the same bytes: the date is the
-  // panorama's (when the scene was captured), not the time of rendering.
-  return {
-      {"DateTime", fileDateTime(job.panorama_path)},
-      {"job", job.name},
-      {"frame", fmt::format("{}/{}", k, job.frames)},
-      {"metric", f.view.metric.describe()},
-      {"axis_deg", fmt::format("{},{}", radToDeg(f.view.axis_yaw), radToDeg(f.view.axis_pitch))},
-      {"boost", f.view.boost ? fmt::format("{}", f.view.boost->beta) : "none"},
-      {"camera", fmt::format("{} {}x{} fov {} deg look {},{},{} deg",
-                             render::projectionName(c.projection), c.width, c.height, c.fov_deg,
-                             radToDeg(c.yaw), radToDeg(c.pitch), radToDeg(c.roll))},
-      {"filter", render::filterName(f.settings.filter)},
-      {"budget_px", fmt::format("{}", f.budget_px)},
-      {"map_method", rep.table.method},
-      {"table_hash", rep.table.param_hash.empty() ? "none" : rep.table.param_hash},
-      {"panorama", job.panorama}};
+  // The date is the panorama's (when the scene was captured), not the time of rendering: a
+  // re-render writes the same bytes.
+  render::Metadata m = {{"DateTime", fileDateTime(job.panorama_path)},
+                        {"job", job.name},
+                        {"frame", fmt::format("{}/{}", k, job.frames)}};
+  for (auto& kv : render::frameMetadata(f, rep, job.panorama)) m.push_back(std::move(kv));
+  return m;
 }
 
 }  // namespace

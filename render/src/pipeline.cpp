@@ -7,6 +7,7 @@
 #include <chrono>
 #include <optional>
 
+#include "relcam/common/sphere.h"
 #include "relcam/spectral/spectral.h"
 
 namespace relcam::render {
@@ -241,6 +242,24 @@ Expected<Image> FrameRenderer::render(const Frame& f, FrameReport* report) {
   rep.total_ms = msSince(t0);
   if (report) *report = rep;
   return out;
+}
+
+Metadata frameMetadata(const FrameRenderer::Frame& f, const FrameRenderer::FrameReport& rep,
+                       const std::string& panorama) {
+  const auto& c = f.settings.camera;
+  return {
+      {"metric", f.view.metric.describe()},
+      {"axis_deg", fmt::format("{},{}", radToDeg(f.view.axis_yaw), radToDeg(f.view.axis_pitch))},
+      {"boost", f.view.boost ? fmt::format("{}", f.view.boost->beta) : "none"},
+      {"camera",
+       fmt::format("{} {}x{} fov {} deg look {},{},{} deg", projectionName(c.projection), c.width,
+                   c.height, c.fov_deg, radToDeg(c.yaw), radToDeg(c.pitch), radToDeg(c.roll))},
+      {"filter", filterName(f.settings.filter)},
+      {"budget_px", fmt::format("{}", f.budget_px)},
+      {"map_method", rep.table.method},
+      {"table_hash", rep.table.param_hash.empty() ? "none" : rep.table.param_hash},
+      {"backend", rep.backend},
+      {"panorama", panorama}};
 }
 
 }  // namespace relcam::render

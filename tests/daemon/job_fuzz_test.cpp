@@ -13,6 +13,7 @@
 
 #include "bad_jobs.h"
 #include "relcam/daemon/job.h"
+#include "test_util.h"
 
 namespace fs = std::filesystem;
 using namespace relcam;
@@ -20,12 +21,7 @@ using namespace relcam::daemon;
 
 namespace {
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using relcam::test::slurp;
 
 TEST(JobFuzz, MutatedJobsParseOrFailCleanly) {
   Roots r;

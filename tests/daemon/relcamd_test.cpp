@@ -28,6 +28,7 @@
 #include "bad_jobs.h"
 #include "relcam/daemon/cli.h"
 #include "relcam/daemon/spool.h"
+#include "test_util.h"
 
 extern char** environ;
 
@@ -36,12 +37,7 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using relcam::test::slurp;
 
 double secondsSince(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
@@ -529,6 +525,44 @@ TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
     ++compared;
   }
   EXPECT_EQ(compared, 2 * kFrames + 1);
+}
+
+}  // namespace
+
+namespace {
+
+TEST(PlanJob, PlansTheCaptureForAJobsFrames) {
+  const fs::path dir = fs::temp_directory_path() / fmt::format("relcam-plan-job-{}", ::getpid());
+  fs::create_directories(dir);
+  std::ofstream(dir / "front.yaml") << R"(version: 1
+panorama: grid
+render:
+  metric: {kind: alcubierre, v: 5}
+  camera: {width: 48, height: 27, fov_deg: 60}
+sequence:
+  frames: 2
+  keyframes:
+    v: [[0, 5], [1, 6]]
+)";
+  std::vector<std::string> args = {"relcam", "plan", (dir / "front.yaml").string(), "--json"};
+  std::vector<const char*> argv;
+  for (auto& a : args) argv.push_back(a.c_str());
+  std::istringstream in;
+  std::ostringstream out, err;
+  ASSERT_EQ(relcam::cli::runCli(int(argv.size()), argv.data(), in, out, err), 0) << err.str();
+  auto j = nlohmann::json::parse(out.str());
+  EXPECT_EQ(j["frames"], 2);
+  EXPECT_LT(j["shots"].get<int>(), j["full_sphere_shots"].get<int>());
+  EXPECT_GT(j["saving"].get<double>(), 0.3);
+  // A bad job file is reported with its position, exit 2.
+  std::ofstream(dir / "bad.yaml") << "version: 1\npanorama: grid\nrender: {metric: {kind: warp}}\n";
+  args[2] = (dir / "bad.yaml").string();
+  argv.clear();
+  for (auto& a : args) argv.push_back(a.c_str());
+  std::ostringstream out2, err2;
+  EXPECT_EQ(relcam::cli::runCli(int(argv.size()), argv.data(), in, out2, err2), 2);
+  EXPECT_NE(err2.str().find("bad.yaml:3:"), std::string::npos) << err2.str();
+  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "relcam/daemon/job.h"
+#include "test_util.h"
 
 namespace fs = std::filesystem;
 using namespace relcam;
@@ -17,12 +18,7 @@ using namespace relcam::daemon;
 
 namespace {
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using relcam::test::slurp;
 
 constexpr const char* kJob = R"(version: 1
 name: resume

@@ -109,4 +109,10 @@ class FrameRenderer {
   TableReport cached_report_;
 };
 
+/// What a frame depends on, as image metadata (metric, axis, boost, camera, filter, budget, map
+/// method and table hash, backend, panorama): no times, so a re-render writes the same bytes.
+[[nodiscard]] Metadata frameMetadata(const FrameRenderer::Frame& f,
+                                     const FrameRenderer::FrameReport& report,
+                                     const std::string& panorama);
+
 }  // namespace relcam::render
