@@ -42,6 +42,7 @@ add_subdirectory(common)
 add_subdirectory(render/physics)
 add_subdirectory(render)
 add_subdirectory(rig)
+add_subdirectory(calib)
 add_subdirectory(daemon)
 
 # `cpack -G DEB`: a Debian package of the installed tree (docs/jobs.md, "Install").

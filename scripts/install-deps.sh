@@ -16,6 +16,8 @@ PACKAGES=(
   libopenimageio-dev openimageio-tools libosmesa6-dev libglfw3-dev python3-glad ffmpeg xvfb xauth
   # rig: Maestro over libusb, umockdev kernel-ABI emulation, YAML configs, image codecs
   libusb-1.0-0-dev umockdev libumockdev-dev libyaml-cpp-dev libyaml-dev libopencv-dev libssl-dev
+  # calib: rig calibration and bundle adjustment
+  libceres-dev
   # daemon: sd_notify and the journal (libsystemd), unit checks (systemd-analyze)
   libsystemd-dev systemd
 )

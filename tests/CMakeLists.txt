@@ -40,3 +40,4 @@ set_tests_properties(sweep.full PROPERTIES LABELS "accuracy;slow" ENVIRONMENT
 add_subdirectory(render)
 add_subdirectory(rig)
 add_subdirectory(daemon)
+add_subdirectory(calib)

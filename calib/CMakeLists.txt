@@ -1,0 +1,20 @@
+# calib/: the rig's kinematic calibration with Ceres (docs/calib.md) and the relcam-calib tool.
+find_package(Ceres REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+
+add_library(relcam_calib
+  src/rig_calibration.cpp
+  src/synthetic.cpp
+  src/calibration_file.cpp
+  src/cli.cpp
+  src/features.cpp
+)
+add_library(relcam::calib ALIAS relcam_calib)
+target_include_directories(relcam_calib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(relcam_calib
+  PUBLIC relcam::rig relcam::common Eigen3::Eigen
+  PRIVATE relcam_warnings fmt::fmt CLI11::CLI11 Ceres::ceres ${OpenCV_LIBS})
+target_include_directories(relcam_calib SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+
+add_executable(relcam-calib src/main.cpp)
+target_link_libraries(relcam-calib PRIVATE relcam::calib relcam_warnings)

@@ -1,0 +1,19 @@
+# Rig calibration (calib/): the residual, the solver on synthetic observations, degenerate
+# inputs, the calibration file.
+find_package(Ceres REQUIRED)
+relcam_add_test(relcam_calib_test LABELS unit
+  SOURCES rig_model_test.cpp rig_calibration_test.cpp cli_test.cpp
+  LIBS relcam::calib Ceres::ceres fmt::fmt)
+
+relcam_add_test(relcam_calib_accuracy_test LABELS accuracy
+  SOURCES rig_calibration_accuracy_test.cpp
+  LIBS relcam::calib fmt::fmt)
+
+# From rendered images (about 40 s): "slow", out of the default run. Registered by hand, as
+# tests/CMakeLists.txt's sweep.full, so that both labels reach the test.
+add_executable(relcam_calib_image_test image_calibration_test.cpp)
+target_link_libraries(relcam_calib_image_test PRIVATE relcam::calib fmt::fmt GTest::gtest
+                                                      GTest::gtest_main relcam_warnings)
+add_test(NAME ImageCalibration.RenderedRoomThroughTheTool COMMAND relcam_calib_image_test)
+set_tests_properties(ImageCalibration.RenderedRoomThroughTheTool PROPERTIES
+                     LABELS "accuracy;slow" TIMEOUT 600)
