@@ -6,7 +6,7 @@
 
 #include <filesystem>
 #include <fstream>
-#include <regex>
+#include <cctype>
 
 #include "bad_jobs.h"
 #include "relcam/daemon/paths.h"
@@ -100,7 +100,20 @@ TEST_F(JobTest, ExampleJobsInConfigParse) {
 TEST_F(JobTest, HostileCorpusGetsClearErrors) {
   const auto cases = test::badJobs((dir_ / "root").string());
   ASSERT_GE(cases.size(), 200u);
-  const std::regex where(R"(^[^:]+\.yaml:\d+:\d+: )");
+  // "FILE.yaml:LINE:COLUMN: " at the start (std::regex trips GCC 12's -Wmaybe-uninitialized
+  // under the sanitizer build).
+  auto hasPosition = [](const std::string& msg) {
+    const auto y = msg.find(".yaml:");
+    if (y == std::string::npos) return false;
+    std::size_t i = y + 6;
+    for (int field = 0; field < 2; ++field) {
+      const std::size_t start = i;
+      while (i < msg.size() && std::isdigit(static_cast<unsigned char>(msg[i]))) ++i;
+      if (i == start || i >= msg.size() || msg[i] != ':') return false;
+      ++i;
+    }
+    return msg.compare(i, 1, " ") == 0;
+  };
   int with_position = 0;
   for (const auto& c : cases) {
     const std::string file = (dir_ / (c.name + ".yaml")).string();
@@ -108,7 +121,7 @@ TEST_F(JobTest, HostileCorpusGetsClearErrors) {
     ASSERT_FALSE(job) << c.name << " was accepted:\n" << c.text.substr(0, 2000);
     const std::string msg = job.error().describe();
     EXPECT_NE(msg.find(file), std::string::npos) << c.name << ": no file name in " << msg;
-    if (std::regex_search(msg, where)) {
+    if (hasPosition(msg)) {
       ++with_position;
     } else {
       // Only the size cap is checked before parsing, so it has no line.

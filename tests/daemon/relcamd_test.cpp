@@ -20,7 +20,6 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <random>
-#include <regex>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -117,10 +116,9 @@ class Relcamd {
   }
   std::set<int> workerPids() const {
     std::set<int> out;
-    const std::regex re(R"(worker .* started \(pid (\d+)\))");
-    std::string text = slurp(log());
-    for (std::sregex_iterator it(text.begin(), text.end(), re), end; it != end; ++it) {
-      out.insert(std::stoi((*it)[1]));
+    const std::string text = slurp(log()), key = "started (pid ";
+    for (auto at = text.find(key); at != std::string::npos; at = text.find(key, at + 1)) {
+      out.insert(std::atoi(text.c_str() + at + key.size()));
     }
     return out;
   }
