@@ -48,7 +48,8 @@ void addCommon(CLI::App* app, CommonOptions& o) {
                   "where the feature observations come from: ground-truth = known points of a "
                   "simulated capture (ground-truth.json) projected through the true head and "
                   "lens with pixel noise, for validating the solver; images = features detected "
-                  "and matched in the shots (not built yet)")
+                  "and matched in the shots (SIFT; on rendered captures its estimates are still "
+                  "biased: docs/calib.md)")
       ->check(CLI::IsMember({"ground-truth", "images"}))
       ->capture_default_str();
   app->add_option("--points", o.points, "ground-truth: points cast into the scene")
