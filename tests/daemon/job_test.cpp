@@ -4,9 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <filesystem>
 #include <fstream>
-#include <cctype>
 
 #include "bad_jobs.h"
 #include "relcam/daemon/paths.h"
