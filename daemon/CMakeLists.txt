@@ -14,7 +14,7 @@ target_link_libraries(relcam_daemon_core PUBLIC relcam::common nlohmann_json::nl
 target_include_directories(relcam_daemon_core PRIVATE
   $<TARGET_PROPERTY:relcam_render,INTERFACE_INCLUDE_DIRECTORIES>)
 
-add_library(relcam_daemon src/job.cpp src/runner.cpp src/worker.cpp)
+add_library(relcam_daemon src/job.cpp src/runner.cpp src/worker.cpp src/cluster.cpp)
 add_library(relcam::daemon ALIAS relcam_daemon)
 target_link_libraries(relcam_daemon PUBLIC relcam::daemon_core relcam::render relcam::common
                                     PRIVATE PkgConfig::XXHASH fmt::fmt relcam_warnings)
@@ -22,6 +22,7 @@ target_link_libraries(relcam_daemon PUBLIC relcam::daemon_core relcam::render re
 add_library(relcam_cli src/cli.cpp src/cli_render.cpp src/cli_figures.cpp src/cli_rig.cpp
                        src/cli_jobs.cpp)
 target_sources(relcam_cli PRIVATE src/cli_plan.cpp)  # relcam plan (docs/planning.md)
+target_sources(relcam_cli PRIVATE src/cli_cluster.cpp)  # relcam cluster (docs/cluster.md)
 # The bundled panorama the demo renders when none is given, and the data directory that
 # `relcam run` lets jobs read from.
 target_compile_definitions(relcam_cli PRIVATE

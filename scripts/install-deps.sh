@@ -20,6 +20,8 @@ PACKAGES=(
   libceres-dev
   # daemon: sd_notify and the journal (libsystemd), unit checks (systemd-analyze)
   libsystemd-dev systemd
+  # cluster: a one-node Slurm cluster for the tests and bench/scale_bench.py (slurmctld, slurmd, munge)
+  slurm-wlm munge
 )
 
 missing=()

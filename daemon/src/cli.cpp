@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "cli_cluster.h"
 #include "cli_figures.h"
 #include "cli_jobs.h"
 #include "cli_plan.h"
@@ -302,6 +303,7 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   detail::PlanOptions plan_opts;
   CLI::App* pln = detail::addPlanCommand(app, plan_opts);
   auto run_jobs = addJobCommands(app, out, err);
+  auto run_cluster = addClusterCommands(app, out, err);
 
   try {
     app.parse(argc, argv);
@@ -323,6 +325,7 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   if (auto rc = run_rig()) return *rc;
   if (pln->parsed()) return detail::runPlan(plan_opts, out, err);
   if (auto rc = run_jobs()) return *rc;
+  if (auto rc = run_cluster()) return *rc;
   return 2;
 }
 

@@ -24,31 +24,6 @@ double msSince(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 }
 
-/// xxh3 of a file's content, streamed.
-Expected<std::string> fileHash(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) return fail(ErrorCode::kIo, fmt::format("cannot read {}", p.string()), errno);
-  XXH3_state_t* st = XXH3_createState();
-  XXH3_64bits_reset(st);
-  std::vector<char> buf(1 << 20);
-  while (in) {
-    in.read(buf.data(), std::streamsize(buf.size()));
-    XXH3_64bits_update(st, buf.data(), std::size_t(in.gcount()));
-  }
-  const auto h = XXH3_64bits_digest(st);
-  XXH3_freeState(st);
-  return fmt::format("{:016x}", h);
-}
-
-/// Removes temporaries left by a run that was killed mid-write (.NAME.tmp-*).
-void removeStaleTemporaries(const fs::path& dir) {
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(dir, ec)) {
-    const std::string f = e.path().filename().string();
-    if (f.starts_with(".") && f.find(".tmp-") != std::string::npos) fs::remove(e.path(), ec);
-  }
-}
-
 /// "YYYY:MM:DD HH:MM:SS" (EXIF style, as OpenEXR's DateTime) of a file's modification time.
 std::string fileDateTime(const std::optional<fs::path>& p) {
   std::time_t t = 0;
@@ -74,9 +49,102 @@ render::Metadata frameMetadata(const Job& job, const render::FrameRenderer::Fram
 
 }  // namespace
 
+Expected<std::string> fileHash(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  if (!in) return fail(ErrorCode::kIo, fmt::format("cannot read {}", p.string()), errno);
+  XXH3_state_t* st = XXH3_createState();
+  XXH3_64bits_reset(st);
+  std::vector<char> buf(1 << 20);
+  while (in) {
+    in.read(buf.data(), std::streamsize(buf.size()));
+    XXH3_64bits_update(st, buf.data(), std::size_t(in.gcount()));
+  }
+  const auto h = XXH3_64bits_digest(st);
+  XXH3_freeState(st);
+  return fmt::format("{:016x}", h);
+}
+
+void removeStaleTemporaries(const fs::path& dir) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string f = e.path().filename().string();
+    if (f.starts_with(".") && f.find(".tmp-") != std::string::npos) fs::remove(e.path(), ec);
+  }
+}
+
 std::string frameFileName(int k, std::string_view ext) {
   return fmt::format("frame_{:05d}.{}", k, ext);
 }
+
+namespace {
+
+/// The renderer for a job: its panorama (content hash `pano_hash`) and backend.
+Expected<render::FrameRenderer*> openRenderer(const Job& job, const std::string& pano_hash,
+                                              const RunOptions& o, RendererCache& local) {
+  render::FrameRenderer::Options ro;
+  ro.backend = job.backend;
+  ro.rasterizer_threads = o.threads;
+  ro.cpu_threads = o.threads;
+  ro.reference_samples = job.reference_samples;
+  ro.table_cache_dir = o.table_cache;
+  RendererCache& cache = o.renderers ? *o.renderers : local;
+  return cache.get(job, job.panorama + "|" + pano_hash, ro);
+}
+
+/// Renders and writes one frame's outputs (each atomically), counting tables and time.
+class FrameWriter {
+ public:
+  FrameWriter(const Job& job, render::FrameRenderer& r, fs::path out)
+      : job_(job),
+        renderer_(r),
+        out_(std::move(out)),
+        png_{job.outputs.exposure, job.outputs.tone_map} {}
+
+  Expected<void> write(int k) {
+    auto f = job_.frameAt(k);
+    if (!f) return std::unexpected(f.error());
+    render::FrameRenderer::FrameReport rep;
+    const auto t0 = Clock::now();
+    auto img = renderer_.render(*f, &rep);
+    if (!img) {
+      return fail(img.error().code, fmt::format("frame {}: {}", k, img.error().message),
+                  img.error().sys_errno);
+    }
+    render_ms_ += msSince(t0);
+    const std::string table_key = rep.table.param_hash + rep.table.method;
+    if (!rep.table.param_hash.empty() && table_key != last_table_) {
+      (rep.table.cached ? tables_loaded_ : tables_built_) += 1;
+      table_ms_ += rep.table.table_ms + rep.table.resample_ms;
+      last_table_ = table_key;
+    }
+    const auto meta = frameMetadata(job_, *f, rep, k);
+    for (const char* ext : {"exr", "png"}) {
+      if (!(std::string_view(ext) == "exr" ? job_.outputs.exr : job_.outputs.png)) continue;
+      if (auto ok = render::writeImage(out_ / frameFileName(k, ext), *img, meta, png_); !ok) {
+        return std::unexpected(ok.error());
+      }
+    }
+    return {};
+  }
+  template <typename Result>
+  void addTo(Result& r) const {
+    r.render_ms += render_ms_;
+    r.table_ms += table_ms_;
+    r.tables_built += tables_built_;
+    r.tables_loaded += tables_loaded_;
+  }
+
+ private:
+  const Job& job_;
+  render::FrameRenderer& renderer_;
+  fs::path out_;
+  render::PngOptions png_;
+  std::string last_table_;
+  double render_ms_ = 0.0, table_ms_ = 0.0;
+  int tables_built_ = 0, tables_loaded_ = 0;
+};
+
+}  // namespace
 
 Expected<render::FrameRenderer*> RendererCache::get(const Job& job, const std::string& key,
                                                     const render::FrameRenderer::Options& o) {
@@ -106,6 +174,97 @@ nlohmann::json RunResult::toJson() const {
           {"total_ms", total_ms},           {"outputs", outputs}};
 }
 
+namespace {
+
+Expected<void> writeCheckpointFile(const fs::path& path, const std::string& job_hash,
+                                   const std::string& pano_hash, int frames_done, int frames_total,
+                                   bool movie) {
+  nlohmann::json j = {{"schema", 1},
+                      {"job_hash", job_hash},
+                      {"panorama_hash", pano_hash},
+                      {"frames_done", frames_done},
+                      {"frames_total", frames_total},
+                      {"movie_done", movie}};
+  return writeFileAtomic(path, j.dump() + "\n");
+}
+
+}  // namespace
+
+Expected<void> writeRunCheckpoint(const Job& job, const fs::path& dir, int frames_done,
+                                  bool movie_done) {
+  auto pano_hash = panoramaHash(job);
+  if (!pano_hash) return std::unexpected(pano_hash.error());
+  return writeCheckpointFile(dir / ".checkpoint.json", jobHash(job), *pano_hash, frames_done,
+                             job.frames, movie_done);
+}
+
+Expected<std::string> panoramaHash(const Job& job) {
+  if (!job.panorama_path) return job.panorama;
+  return fileHash(*job.panorama_path);
+}
+
+bool frameOnDisk(const Job& job, const fs::path& dir, int k) {
+  std::error_code ec;
+  return (!job.outputs.png || fs::exists(dir / frameFileName(k, "png"), ec)) &&
+         (!job.outputs.exr || fs::exists(dir / frameFileName(k, "exr"), ec));
+}
+
+nlohmann::json RangeResult::toJson() const {
+  return {{"completed", completed},
+          {"rendered", rendered},
+          {"skipped", skipped},
+          {"tables_built", tables_built},
+          {"tables_loaded", tables_loaded},
+          {"render_ms", render_ms},
+          {"table_ms", table_ms},
+          {"total_ms", total_ms}};
+}
+
+Expected<RangeResult> renderFrameRange(const Job& job, int begin, int end, const RunOptions& o,
+                                       const std::function<void(int, bool)>& on_frame) {
+  const auto t_start = Clock::now();
+  if (begin < 0 || end > job.frames || begin > end) {
+    return fail(ErrorCode::kInvalidArgument,
+                fmt::format("frame range [{}, {}) is not within the job's {} frames", begin, end,
+                            job.frames));
+  }
+  std::error_code ec;
+  fs::create_directories(o.out_dir, ec);
+  if (ec) {
+    return fail(ErrorCode::kIo,
+                fmt::format("cannot create {}: {}", o.out_dir.string(), ec.message()), ec.value());
+  }
+  RangeResult res;
+  std::optional<FrameWriter> writer;
+  RendererCache local;
+  for (int k = begin; k < end; ++k) {
+    if (o.should_stop && o.should_stop()) {
+      res.total_ms = msSince(t_start);
+      if (writer) writer->addTo(res);
+      return res;
+    }
+    const bool on_disk = frameOnDisk(job, o.out_dir, k);
+    if (on_disk) {
+      ++res.skipped;
+    } else {
+      if (!writer) {  // the panorama and the context only when a frame is left to render
+        auto hash = panoramaHash(job);
+        if (!hash) return std::unexpected(hash.error());
+        auto renderer = openRenderer(job, *hash, o, local);
+        if (!renderer) return std::unexpected(renderer.error());
+        writer.emplace(job, **renderer, o.out_dir);
+      }
+      if (auto ok = writer->write(k); !ok) return std::unexpected(ok.error());
+      ++res.rendered;
+    }
+    if (on_frame) on_frame(k, !on_disk);
+  }
+  if (writer) writer->addTo(res);
+  res.completed = true;
+  res.total_ms = msSince(t_start);
+  return res;
+}
+
 Expected<RunResult> runJob(const Job& job, const RunOptions& o) {
   const auto t_start = Clock::now();
   RunResult res;
@@ -125,12 +284,9 @@ Expected<RunResult> runJob(const Job& job, const RunOptions& o) {
 
   // The checkpoint: resume only a run of this very job on this very panorama.
   report("load", 0, 0.0);
-  std::string pano_hash = job.panorama;
-  if (job.panorama_path) {
-    auto h = fileHash(*job.panorama_path);
-    if (!h) return std::unexpected(h.error());
-    pano_hash = *h;
-  }
+  auto pano_hash_or = panoramaHash(job);
+  if (!pano_hash_or) return std::unexpected(pano_hash_or.error());
+  const std::string pano_hash = *pano_hash_or;
   const std::string job_hash = jobHash(job);
   const fs::path checkpoint = o.out_dir / ".checkpoint.json";
   int start = 0;
@@ -147,80 +303,38 @@ Expected<RunResult> runJob(const Job& job, const RunOptions& o) {
   }
   // Every frame before the checkpoint must still be there.
   for (int k = 0; k < start; ++k) {
-    const bool png_ok = !job.outputs.png || fs::exists(o.out_dir / frameFileName(k, "png"), ec);
-    const bool exr_ok = !job.outputs.exr || fs::exists(o.out_dir / frameFileName(k, "exr"), ec);
-    if (!png_ok || !exr_ok) {
+    if (!frameOnDisk(job, o.out_dir, k)) {
       log(fmt::format("frame {} is missing: resuming there", k));
       start = k;
       movie_done = false;
       break;
     }
   }
-  auto writeCheckpoint = [&](int frames_done, bool movie) -> Expected<void> {
-    nlohmann::json j = {{"schema", 1},
-                        {"job_hash", job_hash},
-                        {"panorama_hash", pano_hash},
-                        {"frames_done", frames_done},
-                        {"frames_total", job.frames},
-                        {"movie_done", movie}};
-    return writeFileAtomic(checkpoint, j.dump() + "\n");
+  auto writeCheckpoint = [&](int frames_done, bool movie) {
+    return writeCheckpointFile(checkpoint, job_hash, pano_hash, frames_done, job.frames, movie);
   };
   res.resumed_from = start;
   if (start > 0) log(fmt::format("resuming at frame {} of {}", start, job.frames));
 
   const int total_steps = job.frames + (job.outputs.movie ? std::max(1, job.frames / 10) : 0);
   if (start < job.frames) {
-    render::FrameRenderer::Options ro;
-    ro.backend = job.backend;
-    ro.rasterizer_threads = o.threads;
-    ro.cpu_threads = o.threads;
-    ro.reference_samples = job.reference_samples;
-    ro.table_cache_dir = o.table_cache;
     RendererCache local;
-    RendererCache& cache = o.renderers ? *o.renderers : local;
-    auto renderer = cache.get(job, job.panorama + "|" + pano_hash, ro);
+    auto renderer = openRenderer(job, pano_hash, o, local);
     if (!renderer) return std::unexpected(renderer.error());
-    const render::PngOptions png{job.outputs.exposure, job.outputs.tone_map};
-    std::string last_table;
+    FrameWriter writer(job, **renderer, o.out_dir);
     for (int k = start; k < job.frames; ++k) {
       if (o.should_stop && o.should_stop()) {
         res.frames_done = k;
         res.total_ms = msSince(t_start);
+        writer.addTo(res);
         log(fmt::format("stopped after frame {} (checkpoint kept)", k));
         return res;
       }
-      auto f = job.frameAt(k);
-      if (!f) return std::unexpected(f.error());
-      render::FrameRenderer::FrameReport rep;
-      const auto t0 = Clock::now();
-      auto img = (*renderer)->render(*f, &rep);
-      if (!img) {
-        return fail(img.error().code, fmt::format("frame {}: {}", k, img.error().message),
-                    img.error().sys_errno);
-      }
-      res.render_ms += msSince(t0);
-      const std::string table_key = rep.table.param_hash + rep.table.method;
-      if (!rep.table.param_hash.empty() && table_key != last_table) {
-        (rep.table.cached ? res.tables_loaded : res.tables_built) += 1;
-        res.table_ms += rep.table.table_ms + rep.table.resample_ms;
-        last_table = table_key;
-      }
-      const auto meta = frameMetadata(job, *f, rep, k);
-      if (job.outputs.exr) {
-        if (auto ok = render::writeImage(o.out_dir / frameFileName(k, "exr"), *img, meta, png);
-            !ok) {
-          return std::unexpected(ok.error());
-        }
-      }
-      if (job.outputs.png) {
-        if (auto ok = render::writeImage(o.out_dir / frameFileName(k, "png"), *img, meta, png);
-            !ok) {
-          return std::unexpected(ok.error());
-        }
-      }
+      if (auto ok = writer.write(k); !ok) return std::unexpected(ok.error());
       if (auto ok = writeCheckpoint(k + 1, false); !ok) return std::unexpected(ok.error());
       report("frames", k + 1, double(k + 1) / total_steps);
     }
+    writer.addTo(res);
   }
   res.frames_done = job.frames;
   if (job.outputs.movie && !(movie_done && fs::exists(o.out_dir / "movie.mp4", ec))) {

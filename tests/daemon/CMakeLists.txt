@@ -11,6 +11,13 @@ relcam_add_test(relcamd_test LABELS daemon
 target_compile_definitions(relcamd_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(relcamd_test relcamd relcam-worker)
 
+# relcam cluster: the Slurm seam with a fake, the stages in process, and a one-node Slurm
+# cluster (scripts/slurm-local.sh; skipped with the reason where not root or not installed).
+relcam_add_test(relcam_cluster_test LABELS daemon
+  SOURCES cluster_test.cpp LIBS relcam::daemon fmt::fmt nlohmann_json::nlohmann_json)
+target_compile_definitions(relcam_cluster_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(relcam_cluster_test relcam)
+
 # The unit file: systemd-analyze verify (any message on stderr fails) and the offline security
 # score, on a copy whose ExecStart= names this build's relcamd.
 add_test(NAME relcamd.unit

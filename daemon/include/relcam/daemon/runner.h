@@ -69,6 +69,40 @@ struct RunResult {
 
 [[nodiscard]] Expected<RunResult> runJob(const Job& job, const RunOptions& options);
 
+/// Frames [begin, end) of a job, for one task of a job split across machines (relcam
+/// cluster): a frame whose every output is already in `out_dir` is skipped (outputs are
+/// renamed into place, so a file under its name is whole); `on_frame(k, rendered)` is called
+/// after each frame. `should_stop` is polled between frames, as in runJob.
+struct RangeResult {
+  bool completed = false;
+  int rendered = 0, skipped = 0;
+  int tables_built = 0, tables_loaded = 0;
+  double render_ms = 0.0, table_ms = 0.0, total_ms = 0.0;
+  [[nodiscard]] nlohmann::json toJson() const;
+};
+[[nodiscard]] Expected<RangeResult> renderFrameRange(
+    const Job& job, int begin, int end, const RunOptions& options,
+    const std::function<void(int frame, bool rendered)>& on_frame = {});
+
+/// Whether every output of frame k is in `dir`.
+[[nodiscard]] bool frameOnDisk(const Job& job, const std::filesystem::path& dir, int k);
+
+/// xxh3-64 of a file's content (16 hex digits), streamed.
+[[nodiscard]] Expected<std::string> fileHash(const std::filesystem::path& path);
+
+/// What a job's frames depend on in its panorama: the file's content hash, or the procedural
+/// panorama's name.
+[[nodiscard]] Expected<std::string> panoramaHash(const Job& job);
+
+/// Removes temporaries left in `dir` by a run that was killed mid-write (.NAME.tmp-*). Only
+/// while nothing else writes there.
+void removeStaleTemporaries(const std::filesystem::path& dir);
+
+/// Writes OUT/.checkpoint.json as runJob does: `frames_done` frames on disk, the movie done or
+/// not. A later runJob of the same job on the same panorama resumes from it.
+[[nodiscard]] Expected<void> writeRunCheckpoint(const Job& job, const std::filesystem::path& dir,
+                                                int frames_done, bool movie_done);
+
 /// Frame k's file name (frame_00042.png).
 [[nodiscard]] std::string frameFileName(int k, std::string_view ext);
 
