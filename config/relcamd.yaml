@@ -29,3 +29,10 @@ limits:
   max_supersample: 8
   max_keys: 1000
   max_panorama_mb: 2048
+
+# Render on a Slurm cluster instead of locally (docs/cluster.md); the output root must be on
+# storage that every node sees. Uncomment to enable.
+# cluster:
+#   partition: render
+#   frames_per_task: 20
+#   attempts: 3

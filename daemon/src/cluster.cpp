@@ -8,6 +8,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include "relcam/common/atomic_file.h"
 #include "relcam/daemon/paths.h"
@@ -692,6 +693,78 @@ Expected<void> cancel(const fs::path& out_dir, const Runner& run) {
     return fail(ErrorCode::kIo, fmt::format("scancel failed (status {}): {}", r->status, r->err));
   }
   return {};
+}
+
+Expected<RunResult> runOnCluster(const ClusterRunOptions& o, const Runner& run) {
+  const auto t0 = Clock::now();
+  const fs::path out = fs::absolute(o.submit.out_dir).lexically_normal();
+  // Re-attach to a live submission of this very job; otherwise submit.
+  bool attached = false;
+  if (auto prev = loadState(out)) {
+    auto s = status(out, run);
+    if (s && !s->ended()) {
+      Roots roots;
+      roots.inputs = o.submit.roots;
+      auto resolved = roots.resolved();
+      auto job = resolved ? loadJob(o.submit.job_file, *resolved, JobLimits{})
+                          : Expected<Job>(std::unexpected(resolved.error()));
+      if (job && jobHash(*job) == prev->job_hash) {
+        attached = true;
+        say(o.log, fmt::format("re-attached to Slurm jobs {}, {}, {} ({})", prev->prepare_id,
+                               prev->render_id, prev->finish_id, s->phase));
+      } else {
+        (void)cancel(out, run);
+      }
+    }
+  }
+  if (!attached) {
+    auto st = submit(o.submit, run, o.log);
+    if (!st) return std::unexpected(st.error());
+  }
+  RunResult res;
+  std::string last_phase;
+  for (;;) {
+    auto s = status(out, run);
+    if (!s) return std::unexpected(s.error());
+    if (s->phase != last_phase) {
+      say(o.log,
+          fmt::format("Slurm: {} ({}/{} frames)", s->phase, s->frames_done, s->state.frames));
+      last_phase = s->phase;
+    }
+    if (o.progress) {
+      const std::string stage = s->phase == "finishing" ? "movie" : "frames";
+      o.progress(Progress{stage, s->frames_done, s->state.frames,
+                          0.95 * s->frames_done / std::max(1, s->state.frames)});
+    }
+    res.frames_done = s->frames_done;
+    if (s->phase == "done") break;
+    if (s->ended()) {
+      return fail(
+          ErrorCode::kIo,
+          fmt::format("the Slurm jobs {} ({} of {} frames on disk; logs in {})", s->phase,
+                      s->frames_done, s->state.frames, (clusterDir(out) / "logs").string()));
+    }
+    if (o.should_stop && o.should_stop()) {
+      if (auto ok = cancel(out, run); !ok) return std::unexpected(ok.error());
+      say(o.log,
+          fmt::format("stopped: Slurm jobs cancelled, {} frames on disk stay", s->frames_done));
+      res.total_ms = msSince(t0);
+      return res;
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(o.poll_s));
+  }
+  auto text = readFile(out / "result.json", 16u << 20);
+  if (!text) return std::unexpected(text.error());
+  auto j = json::parse(*text, nullptr, false);
+  if (j.is_discarded()) return fail(ErrorCode::kCorrupt, "result.json is not JSON");
+  res.completed = true;
+  res.outputs = j.value("outputs", std::vector<std::string>{});
+  const json fig = j.value("figures", json::object());
+  res.render_ms = fig.value("render_ms", 0.0);
+  res.movie_ms = fig.value("movie_ms", 0.0);
+  res.total_ms = msSince(t0);
+  if (o.progress) o.progress(Progress{"done", res.frames_done, res.frames_done, 1.0});
+  return res;
 }
 
 }  // namespace relcam::daemon::cluster

@@ -129,6 +129,35 @@ Expected<DaemonConfig> loadDaemonConfig(const fs::path& path) {
     j.max_panorama_bytes = std::uintmax_t(*mb) << 20;
     j.max_total_samples = *ts;
   }
+  if (const yaml::Node* cn = m->optional("cluster")) {
+    auto cm = yaml::MapReader::of(*cn, "cluster");
+    if (!cm) return std::unexpected(cm.error());
+    ClusterConfig& k = c.cluster;
+    auto part = cm->optional<std::string>("partition", "");
+    auto fpt = cm->optionalInteger("frames_per_task", k.frames_per_task, 1, 1000000);
+    auto cpt = cm->optionalInteger("cpus_per_task", k.cpus_per_task, 1, 1024);
+    auto att = cm->optionalInteger("attempts", k.attempts, 1, 100);
+    auto poll = cm->optional<double>("poll_s", k.poll_s);
+    auto exe = cm->optional<std::string>("relcam", "");
+    for (auto* e : {&fpt, &cpt, &att}) {
+      if (!*e) return std::unexpected(e->error());
+    }
+    for (auto* e : {&part, &exe}) {
+      if (!*e) return std::unexpected(e->error());
+    }
+    if (!poll) return std::unexpected(poll.error());
+    if (!(*poll >= 0.05 && *poll <= 3600)) {
+      return std::unexpected(cm->node().error("cluster.poll_s must be within [0.05, 3600]"));
+    }
+    if (auto ok = cm->finish(); !ok) return std::unexpected(ok.error());
+    k.enabled = true;
+    k.partition = *part;
+    k.frames_per_task = int(*fpt);
+    k.cpus_per_task = int(*cpt);
+    k.attempts = int(*att);
+    k.poll_s = *poll;
+    k.relcam = *exe;
+  }
   if (auto ok = m->finish(); !ok) return std::unexpected(ok.error());
   return c;
 }

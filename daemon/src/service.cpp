@@ -326,14 +326,24 @@ bool Service::startNext() {
   writeJobState(id, "running", progress_);
   std::vector<std::string> inputs;
   for (const auto& r : cfg_.roots.inputs) inputs.push_back(r.string());
-  send({{"cmd", "run"},
-        {"id", id},
-        {"job_file", spool_->jobFile({id, JobPlace::kCur}).string()},
-        {"out_dir", (cfg_.roots.output / id).string()},
-        {"cache", (cfg_.cache_dir / "tables").string()},
-        {"threads", cfg_.threads},
-        {"inputs", inputs},
-        {"limits", limitsToJson(cfg_.limits)}});
+  nlohmann::json run = {{"cmd", "run"},
+                        {"id", id},
+                        {"job_file", spool_->jobFile({id, JobPlace::kCur}).string()},
+                        {"out_dir", (cfg_.roots.output / id).string()},
+                        {"cache", (cfg_.cache_dir / "tables").string()},
+                        {"threads", cfg_.threads},
+                        {"inputs", inputs},
+                        {"limits", limitsToJson(cfg_.limits)}};
+  if (cfg_.cluster.enabled) {
+    const ClusterConfig& k = cfg_.cluster;
+    run["cluster"] = {{"partition", k.partition},
+                      {"frames_per_task", k.frames_per_task},
+                      {"cpus_per_task", k.cpus_per_task},
+                      {"attempts", k.attempts},
+                      {"poll_s", k.poll_s},
+                      {"relcam", k.relcam}};
+  }
+  send(run);
   notifyStatus();
   return true;
 }

@@ -8,17 +8,21 @@
 #include <atomic>
 #include <condition_variable>
 #include <deque>
+#include <filesystem>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
 
+#include "relcam/daemon/cluster.h"
 #include "relcam/daemon/job.h"
 #include "relcam/daemon/runner.h"
 
 namespace relcam::daemon {
 
 namespace {
+
+namespace fs = std::filesystem;
 
 class Worker {
  public:
@@ -123,7 +127,7 @@ class Worker {
           {"id", id},
           {"msg", fmt::format("started: {} frames of {}", job->frames,
                               job->frame.view.metric.describe())}});
-    auto r = runJob(*job, ro);
+    auto r = cmd.contains("cluster") ? runClustered(cmd, *job, *resolved, ro) : runJob(*job, ro);
     if (!r) return failWith(r.error());
     nlohmann::json end = {{"event", "end"},
                           {"id", id},
@@ -131,6 +135,37 @@ class Worker {
                           {"result", r->toJson()},
                           {"job", nlohmann::json::parse(describeJob(*job))}};
     emit(end);
+  }
+
+  /// The render stage on Slurm (relcamd.yaml `cluster:`, docs/cluster.md).
+  static Expected<RunResult> runClustered(const nlohmann::json& cmd, const Job& job,
+                                          const Roots& roots, const RunOptions& ro) {
+    const nlohmann::json& k = cmd["cluster"];
+    cluster::ClusterRunOptions co;
+    co.submit.job_file = cmd.value("job_file", "");
+    co.submit.roots = roots.inputs;
+    co.submit.out_dir = ro.out_dir;
+    co.submit.partition = k.value("partition", "");
+    co.submit.frames_per_task = k.value("frames_per_task", 20);
+    co.submit.cpus_per_task = k.value("cpus_per_task", 1);
+    co.submit.attempts = k.value("attempts", 3);
+    co.submit.relcam = k.value("relcam", "");
+    if (co.submit.relcam.empty()) {
+      // relcam beside relcam-worker (a build tree), else the installed bin/relcam.
+      std::error_code ec;
+      const fs::path self = fs::read_symlink("/proc/self/exe", ec).parent_path();
+      co.submit.relcam = fs::exists(self / "relcam", ec)
+                             ? self / "relcam"
+                             : self.parent_path().parent_path() / "bin/relcam";
+    }
+    co.poll_s = k.value("poll_s", 2.0);
+    co.should_stop = ro.should_stop;
+    co.progress = ro.progress;
+    co.log = ro.log;
+    if (ro.log)
+      ro.log(fmt::format("rendering on Slurm: {} frames in tasks of {}", job.frames,
+                         co.submit.frames_per_task));
+    return cluster::runOnCluster(co, cluster::systemRunner());
   }
 
   int in_, out_;

@@ -8,6 +8,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -381,6 +382,57 @@ TEST_F(SlurmCluster, CancelStopsTheJobAndKeepsFrames) {
   EXPECT_EQ(json::parse(wait->out)["phase"], "cancelled") << wait->out;
   EXPECT_TRUE(fs::exists(out / "frame_00000.png"));
   EXPECT_FALSE(fs::exists(out / "movie.mp4"));
+}
+
+TEST_F(SlurmCluster, RelcamdHandsTheRenderStageToSlurm) {
+  const fs::path d = dir_ / "relcamd";
+  fs::create_directories(d / "in");
+  std::ofstream(d / "relcamd.yaml") << fmt::format(
+      "state_dir: {}\ninput_roots: [{}]\nthreads: 1\n"
+      "cluster: {{frames_per_task: 8, poll_s: 0.3}}\n",
+      (d / "state").string(), (d / "in").string());
+  std::ofstream(d / "in/daemon-job.yaml") << smallJob("daemon-job", 24, 128, "bilinear");
+  std::vector<std::string> argv = {fs::path(RELCAM_BINARY_DIR) / "relcamd", "--config",
+                                   d / "relcamd.yaml"};
+  std::vector<char*> cargv;
+  for (auto& a : argv) cargv.push_back(a.data());
+  cargv.push_back(nullptr);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execv(cargv[0], cargv.data());
+    _exit(127);
+  }
+  ASSERT_GT(pid, 0);
+  struct Reap {
+    pid_t pid;
+    ~Reap() {
+      ::kill(pid, SIGTERM);
+      int st = 0;
+      waitpid(pid, &st, 0);
+    }
+  } reap{pid};
+  const auto t0 = Clock::now();
+  while (!fs::exists(d / "state/spool/new") &&
+         std::chrono::duration<double>(Clock::now() - t0).count() < 30) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  auto sub = relcam_({"submit", "--config", d / "relcamd.yaml", d / "in/daemon-job.yaml"});
+  ASSERT_TRUE(sub);
+  ASSERT_EQ(sub->status, 0) << sub->err;
+  auto wait = relcam_(
+      {"status", "--config", d / "relcamd.yaml", "--wait", "--timeout", "300", "daemon-job"});
+  ASSERT_TRUE(wait);
+  ASSERT_EQ(wait->status, 0) << wait->out << wait->err;
+  fs::path out;
+  for (const auto& e : fs::directory_iterator(d / "state/output")) out = e.path();
+  ASSERT_FALSE(out.empty());
+  auto st = cl::status(out, cl::systemRunner());
+  ASSERT_TRUE(st) << st.error().describe();
+  EXPECT_EQ(st->phase, "done");
+  EXPECT_EQ(st->tasks.size(), 3u);  // 24 frames in tasks of 8: it went through Slurm
+  for (const auto& t : st->tasks) EXPECT_EQ(t.slurm, "COMPLETED");
+  EXPECT_GT(fs::file_size(out / "movie.mp4"), 100u);
+  EXPECT_TRUE(fs::exists(out / relcam::daemon::frameFileName(23, "exr")));
 }
 
 }  // namespace

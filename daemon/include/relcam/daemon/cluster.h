@@ -116,4 +116,17 @@ struct Status {
 /// scancel of the three jobs; frames already written stay.
 [[nodiscard]] Expected<void> cancel(const std::filesystem::path& out_dir, const Runner& run);
 
+/// relcamd's render stage on Slurm: submits the job (or re-attaches to a submission of the
+/// same job to the same OUT that is still queued or running, after a daemon restart), polls
+/// until it ends and reports progress as runJob does. `should_stop` cancels the Slurm jobs;
+/// frames on disk stay, and the next run submits only the missing ones.
+struct ClusterRunOptions {
+  SubmitOptions submit;
+  double poll_s = 2.0;
+  std::function<bool()> should_stop;
+  std::function<void(const Progress&)> progress;
+  std::function<void(std::string_view)> log;
+};
+[[nodiscard]] Expected<RunResult> runOnCluster(const ClusterRunOptions& options, const Runner& run);
+
 }  // namespace relcam::daemon::cluster

@@ -12,12 +12,23 @@
 
 namespace relcam::daemon {
 
+/// `cluster:` in relcamd.yaml: jobs' render stage goes to Slurm (docs/cluster.md); the
+/// output root must then be on storage that every node sees.
+struct ClusterConfig {
+  bool enabled = false;
+  std::string partition;  ///< empty: the cluster's default
+  int frames_per_task = 20, cpus_per_task = 1, attempts = 3;
+  double poll_s = 2.0;  ///< seconds between status polls
+  std::string relcam;   ///< the relcam program on the nodes; empty: beside relcam-worker
+};
+
 struct DaemonConfig {
   std::filesystem::path state_dir;  ///< spool, job states, logs
   std::filesystem::path cache_dir;  ///< aberration tables by parameter hash
   Roots roots;                      ///< resolved at load; roots.output holds job outputs
   JobLimits limits;
   int threads = 0;  ///< rasterizer threads (0: all cores)
+  ClusterConfig cluster;
   std::string source = "(defaults)";
 
   /// Defaults: $STATE_DIRECTORY or /var/lib/relcamd, $CACHE_DIRECTORY or STATE/cache, the
