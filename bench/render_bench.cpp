@@ -1,9 +1,10 @@
 // Renderer speed against error: ms per frame and PSNR/SSIM against the CPU reference, per filter,
-// for the OpenGL backend on OSMesa with 1 and 2 llvmpipe rasterizer threads (each in its own
-// process: llvmpipe reads LP_NUM_THREADS once), beside the CPU baseline a user could pick
-// instead (a per-pixel map build plus OpenCV cv::remap, bilinear), all in one run.
+// for the OpenGL backend (OSMesa, or EGL on a GPU: --gl-platform, docs/egl.md) with 1 and 2
+// llvmpipe rasterizer threads (each in its own process: llvmpipe reads LP_NUM_THREADS once; on
+// a GPU the two runs are alike), beside the CPU baseline a user could pick instead (a per-pixel
+// map build plus OpenCV cv::remap, bilinear), all in one run.
 //
-//   relcam_render_bench [--fast] [--out DIR]
+//   relcam_render_bench [--fast] [--out DIR] [--gl-platform auto|osmesa|egl]
 //
 // Writes DIR/render.csv, DIR/render_speed_vs_psnr.png and DIR/RENDER.md.
 #include <fmt/format.h>
@@ -41,6 +42,7 @@ double msSince(Clock::time_point t0) {
 struct Config {
   bool fast = false;
   std::string out = "bench";
+  GlPlatform gl_platform = GlPlatform::kAuto;
   int width = 1920, height = 1080, pano_width = 4096, frames = 9, ref_samples = 4;
 };
 
@@ -78,12 +80,22 @@ fs::path refPath(const Config& c, const Scene& s) {
   return fs::path(c.out) / fmt::format("ref_{}.exr", s.name);
 }
 
-/// One process, one LP_NUM_THREADS: every scene and filter; CSV rows on stdout-file.
+fs::path contextPath(const fs::path& csv) { return fs::path(csv.string() + ".context"); }
+
+/// One process, one LP_NUM_THREADS: every scene and filter; CSV rows in `csv_out`, the context
+/// (renderer, and which platform and why) in contextPath(csv_out).
 int worker(const Config& c, int threads, const fs::path& csv_out) {
   auto t0 = Clock::now();
-  auto ctx = createOsMesaContext(threads);
+  GlContextOptions co;
+  co.rasterizer_threads = threads;
+  GlPlatformChoice choice;
+  auto ctx = createGlContext(c.gl_platform, co, &choice);
   if (!ctx) return std::fprintf(stderr, "%s\n", ctx.error().describe().c_str()), 1;
   const double context_ms = msSince(t0);
+  if (!writeFileAtomic(contextPath(csv_out),
+                       fmt::format("{}, platform {}\n", (*ctx)->describe(), choice.describe()))) {
+    return 1;
+  }
   t0 = Clock::now();
   auto gl = GlRenderer::create();
   if (!gl) return std::fprintf(stderr, "%s\n", gl.error().describe().c_str()), 1;
@@ -265,8 +277,14 @@ int main(int argc, char** argv) {
     } else if (a == "--worker" && i + 2 < argc) {
       worker_threads = std::atoi(argv[++i]);
       worker_csv = argv[++i];
+    } else if (a == "--gl-platform" && i + 1 < argc) {
+      auto p = parseGlPlatform(argv[++i]);
+      if (!p) return std::fprintf(stderr, "%s\n", p.error().describe().c_str()), 2;
+      c.gl_platform = *p;
     } else {
-      std::fprintf(stderr, "usage: relcam_render_bench [--fast] [--out DIR]\n");
+      std::fprintf(stderr,
+                   "usage: relcam_render_bench [--fast] [--out DIR] [--gl-platform "
+                   "auto|osmesa|egl]\n");
       return 2;
     }
   }
@@ -303,17 +321,29 @@ int main(int argc, char** argv) {
   std::string csv =
       "scene,filter,threads,median_ms,min_ms,max_ms,readback_ms,psnr_db,ssim,context_ms,"
       "compile_ms,panorama_ms,first_draw_ms\n";
+  std::string gl_context;
   for (int threads : {1, 2}) {
     const fs::path part = fs::path(c.out) / fmt::format("gl_t{}.csv", threads);
     setenv("LP_NUM_THREADS", std::to_string(threads).c_str(), 1);
-    std::vector<std::string> args = {"/proc/self/exe", "--worker", std::to_string(threads),
-                                     part.string(),    "--out",    c.out};
+    std::vector<std::string> args = {"/proc/self/exe",
+                                     "--worker",
+                                     std::to_string(threads),
+                                     part.string(),
+                                     "--out",
+                                     c.out,
+                                     "--gl-platform",
+                                     std::string(glPlatformName(c.gl_platform))};
     if (c.fast) args.push_back("--fast");
     auto rc = runProgram(args);
     if (!rc || *rc != 0) return std::fprintf(stderr, "worker with %d threads failed\n", threads), 1;
     auto text = readFile(part, 1 << 20);
     csv += *text;
     fs::remove(part);
+    if (auto ctx = readFile(contextPath(part), 1 << 16); ctx && gl_context.empty()) {
+      gl_context = *ctx;
+      while (!gl_context.empty() && gl_context.back() == '\n') gl_context.pop_back();
+    }
+    fs::remove(contextPath(part));
   }
   // 3. The CPU baseline.
   Image eq = makeGridPanorama(c.pano_width);
@@ -355,9 +385,10 @@ int main(int argc, char** argv) {
   std::string script = fmt::format(
       "set datafile separator ','\nset key outside right\nset logscale x\nset grid\n"
       "set xlabel 'ms per {}x{} frame (median)'\nset ylabel 'PSNR against the CPU reference (dB)'\n"
-      "set title 'relcam renderer: speed against error (OSMesa llvmpipe; CPU baseline: map + "
+      "set title 'relcam renderer: speed against error ({}; CPU baseline: map + "
       "cv::remap)'\nplot ",
-      c.width, c.height);
+      c.width, c.height,
+      gl_context.find("EGL device") != std::string::npos ? "EGL" : "OSMesa llvmpipe");
   int idx = 0, scene_no = 0;
   for (const Scene& s : scenes()) {
     const int pt_base = scene_no++ == 0 ? 6 : 8;  // circles for the first scene, triangles next
@@ -402,7 +433,7 @@ int main(int argc, char** argv) {
   const double first_frame = num(first2, 9) + num(first2, 10) + num(first2, 12);
   std::string rep = fmt::format(
       "# Renderer: speed against error\n\n"
-      "Measured {} on {} ({} hardware threads), Mesa llvmpipe through OSMesa, {}x{} output from a "
+      "Measured {} on {} ({} hardware threads), OpenGL: {}, {}x{} output from a "
       "{}x{} procedural grid panorama (1024-texel cube faces at full size), camera moving over "
       "{} frames; PSNR/SSIM of frame 0 against the CPU reference renderer ({}x{} jittered "
       "samples per pixel, exact map, each sample bilinear in the same cube faces). First frame = "
@@ -428,14 +459,14 @@ int main(int argc, char** argv) {
       "| {}-frame {}x{} warp-ramp movie rendered and encoded (`relcam render --frames --movie`) "
       "<= 15 s | {:.1f} s | {} |\n",
       c.fast ? "(fast form: small sizes, not the reported figures)" : "", machine(),
-      std::thread::hardware_concurrency(), c.width, c.height, c.pano_width, c.pano_width / 2,
-      c.frames, c.ref_samples, c.ref_samples, c.fast ? " --fast" : "", msSince(t_start) / 1000.0,
-      csvToMarkdownRows(csv, 13), csvToMarkdownRows(base_csv, 6), num(bil2, 3),
-      num(bil2, 3) <= 30 ? "yes" : "no", num(bil2, 3) / remap_total, num(bil2, 3), remap_total,
-      num(bil2, 3) <= 0.6 * remap_total ? "yes" : "no", num(fp_lens, 3) / num(bil_lens, 3),
-      num(fp_lens, 3) <= 3 * num(bil_lens, 3) ? "yes" : "no", num(fp_lens, 7) - num(bil_lens, 7),
-      num(fp_lens, 7) >= num(bil_lens, 7) + 3 ? "yes" : "no", first_frame,
-      first_frame <= 500 ? "yes" : "no", movie_frames, c.width, c.height, movie_s,
+      std::thread::hardware_concurrency(), gl_context, c.width, c.height, c.pano_width,
+      c.pano_width / 2, c.frames, c.ref_samples, c.ref_samples, c.fast ? " --fast" : "",
+      msSince(t_start) / 1000.0, csvToMarkdownRows(csv, 13), csvToMarkdownRows(base_csv, 6),
+      num(bil2, 3), num(bil2, 3) <= 30 ? "yes" : "no", num(bil2, 3) / remap_total, num(bil2, 3),
+      remap_total, num(bil2, 3) <= 0.6 * remap_total ? "yes" : "no",
+      num(fp_lens, 3) / num(bil_lens, 3), num(fp_lens, 3) <= 3 * num(bil_lens, 3) ? "yes" : "no",
+      num(fp_lens, 7) - num(bil_lens, 7), num(fp_lens, 7) >= num(bil_lens, 7) + 3 ? "yes" : "no",
+      first_frame, first_frame <= 500 ? "yes" : "no", movie_frames, c.width, c.height, movie_s,
       movie_s <= 15.0 ? "yes" : "no");
   if (!writeFileAtomic(fs::path(c.out) / "RENDER.md", rep)) return 1;
   for (const Scene& s : scenes()) fs::remove(refPath(c, s));

@@ -92,6 +92,7 @@ def main():
     frames = 24 if a.fast else 120
     task_counts = [1, 2] if a.fast else [1, 2, 6]
     big = (1280, 720) if a.fast else (3840, 2160)
+    small = (320, 180) if a.fast else (960, 540)
     filt = "ss2"
 
     with tempfile.TemporaryDirectory(prefix="relcam-scale-") as tmp:
@@ -105,7 +106,7 @@ def main():
             sys.exit(f"scale_bench: the one-node cluster did not start:\n{start.stderr}")
         os.environ["SLURM_CONF"] = str(tmp / "slurm/slurm.conf")
         try:
-            job = write_job(tmp, "scale", 320, 180, frames, filt)
+            job = write_job(tmp, "scale", *small, frames, filt)
             t0 = time.monotonic()
             run([relcam, "run", job, "--out", tmp / "local", "--cache", tmp / "cache", "--quiet",
                  "--root", ROOT / "data"])
@@ -128,10 +129,10 @@ def main():
     lines = [
         "# relcam cluster: strong scaling on a one-node Slurm cluster",
         "",
-        f"Measured by `bench/scale_bench.py {'BUILD --fast' if a.fast else 'build/release'}` on "
+        f"Measured by `bench/scale_bench.py {a.build}{' --fast' if a.fast else ''}` on "
         f"this machine ({cpus} cores, one Slurm node, `scripts/slurm-local.sh`), "
         f"{time.strftime('%Y-%m-%d')}.",
-        f"The job: {frames} frames, 320x180, filter {filt}, Schwarzschild r_obs 20 -> 4 "
+        f"The job: {frames} frames, {small[0]}x{small[1]}, filter {filt}, Schwarzschild r_obs 20 -> 4 "
         "(a table per frame), PNG + EXR + movie. Wall: `relcam cluster submit --wait` from "
         "submission to the movie, including Slurm's scheduling (sched_interval=1 s) and the "
         "preparation job.",
@@ -141,7 +142,7 @@ def main():
         f"{local['table_ms'] / 1e3:.2f} s).",
         "",
         "| tasks | frames/task | wall s | speed-up | render span s | ms/frame (median) | "
-        "overhead per task ms (median) | finish ms (check + movie) |",
+        "in-task overhead ms (median) | finish ms (check + movie) |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
@@ -150,30 +151,35 @@ def main():
             f"{base / r['wall_s']:.2f} | {r['render_span_s']:.1f} | "
             f"{r['ms_per_frame_median']:.1f} | {r['task_overhead_ms_median']:.0f} | "
             f"{r['finish_ms']:.0f} |")
-    fixed_s = rows[0]["wall_s"] - rows[0]["render_span_s"]
-    par = min(cpus, max(r["tasks"] for r in rows))
+    fixed_s = rows[0]["wall_s"] - rows[0]["render_span_s"] - rows[0]["finish_ms"] / 1e3
     finish_per_frame_ms = rows[-1]["finish_ms"] / frames
     lines += [
         "",
-        f"ms/frame is what each task measured per frame (render and write); with {cpus} cores, "
-        "more tasks than cores share them, so the per-frame cost rises as the wall time falls.",
+        f"ms/frame is what each task measured per frame (render and write) with one CPU per "
+        f"task; with {cpus} cores, more tasks than cores share them, so the per-frame cost "
+        "rises. In-task overhead: a task's time less its frames' (the panorama, the context, "
+        "progress files), after the process has started. The render span runs from the first "
+        "task's start to the last one's end; the rest of the wall time is Slurm's scheduling "
+        "of the three dependent jobs (and of each array task as a CPU frees), process start-up "
+        "and the preparation job.",
         "",
         f"## Projection: a 10,000-frame {big[0]}x{big[1]} movie",
         "",
-        f"Measured here: one {big[0]}x{big[1]} {filt} frame costs {big_ms:.0f} ms "
-        f"(render {big_render_ms:.0f} ms, the rest writing PNG + EXR), one core of this machine "
-        "per task. The fixed cost of a submission (scheduling, preparation, finish less the "
-        f"per-frame part) was {fixed_s:.1f} s here; the finish stage checks and encodes at "
-        f"{finish_per_frame_ms:.1f} ms per frame (at 320x180; it grows with the frame size). "
-        f"Projected wall = fixed + 10,000 x {big_ms:.0f} ms / ({par} x N) for N nodes of "
-        f"{cpus} cores running {par} tasks each (the finish stage not included):",
+        f"Measured here: `relcam run` renders and writes one {big[0]}x{big[1]} {filt} frame in "
+        f"{big_ms:.0f} ms on this machine's {cpus} cores (render {big_render_ms:.0f} ms, the "
+        "rest writing PNG + EXR). The fixed cost of a submission (scheduling, preparation, "
+        f"start-up: wall less render span less finish, one task) was {fixed_s:.1f} s here; the "
+        f"finish stage checks and encodes at {finish_per_frame_ms:.1f} ms per frame (at "
+        f"{small[0]}x{small[1]}; the encoding grows with the frame size). Projected wall = "
+        f"fixed + 10,000 x {big_ms:.0f} ms / N for N nodes like this one, each rendering at "
+        "that rate (the finish stage not included):",
         "",
-        "| nodes | tasks | projected wall |",
-        "|---:|---:|---:|",
+        "| nodes | projected wall |",
+        "|---:|---:|",
     ]
     for n in [1, 4, 16, 64]:
-        s = fixed_s + 10000 * big_ms / 1e3 / (par * n)
-        lines.append(f"| {n} | {par * n} | {s / 3600:.2f} h ({s:.0f} s) |")
+        sec = fixed_s + 10000 * big_ms / 1e3 / n
+        lines.append(f"| {n} | {sec / 3600:.2f} h ({sec:.0f} s) |")
     lines += ["", "The finish stage (checking 10,000 frames and encoding the movie) runs on one "
               "node and is not divided: at 4K it is the serial part that bounds the speed-up."]
     (out_dir / "SCALE.md").write_text("\n".join(lines) + "\n")

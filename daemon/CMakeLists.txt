@@ -31,7 +31,7 @@ target_compile_definitions(relcam_cli PRIVATE
 add_library(relcam::cli ALIAS relcam_cli)
 target_include_directories(relcam_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relcam_cli PUBLIC relcam::physics relcam::render relcam::rig relcam::common
-                                        relcam::daemon
+                                        relcam::daemon relcam::calib
                                  PRIVATE CLI11::CLI11 fmt::fmt relcam_warnings)
 
 add_executable(relcam src/relcam_main.cpp)

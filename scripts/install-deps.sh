@@ -12,8 +12,10 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev valgrind
   # plots (figure 1, benchmark report)
   gnuplot-nox
-  # renderer: images, OpenGL (OSMesa headless, GLFW window, glad loader), movies, Xvfb for tests
-  libopenimageio-dev openimageio-tools libosmesa6-dev libglfw3-dev python3-glad ffmpeg xvfb xauth
+  # renderer: images, OpenGL (OSMesa headless, EGL devices headless, GLFW window, glad loader),
+  # movies, Xvfb for tests
+  libopenimageio-dev openimageio-tools libosmesa6-dev libegl-dev libegl-mesa0 libglfw3-dev
+  python3-glad ffmpeg xvfb xauth
   # rig: Maestro over libusb, umockdev kernel-ABI emulation, YAML configs, image codecs
   libusb-1.0-0-dev umockdev libumockdev-dev libyaml-cpp-dev libyaml-dev libopencv-dev libssl-dev
   # calib: rig calibration and bundle adjustment

@@ -14,7 +14,9 @@
 #include "relcam/calib/calibration_file.h"
 #include "relcam/calib/features.h"
 #include "relcam/calib/rig_calibration.h"
+#include "relcam/calib/stitch.h"
 #include "relcam/calib/synthetic.h"
+#include "relcam/common/atomic_file.h"
 #include "relcam/rig/capture_set.h"
 #include "relcam/rig/sim_scene.h"
 
@@ -308,6 +310,103 @@ void report(const RigCalibration& cal, double threshold_mm, std::ostream& out) {
   out << plateAdvice(cal, threshold_mm) << "\n";
 }
 
+struct StitchCli {
+  std::string dir, calibration, out, report, pto;
+  StitchOptions options;
+  bool no_exposure = false, no_vignetting = false, strict = false;
+};
+
+void addStitch(CLI::App* app, StitchCli& o) {
+  app->add_option("CAPTURE_DIR", o.dir, "capture set directory (capture.json and images)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  app->add_option("--calibration", o.calibration,
+                  "rig calibration (relcam-calib rig --out): the lens and the kinematic model "
+                  "that predict each shot's rotation from its commanded angles")
+      ->required()
+      ->check(CLI::ExistingFile);
+  app->add_option("--out", o.out,
+                  "equirectangular panorama to write: float OpenEXR, linear RGBA "
+                  "(alpha = coverage), the stitch report in its metadata")
+      ->required();
+  app->add_option("--report", o.report, "also write the stitch report as JSON here");
+  app->add_option("--pto", o.pto, "also write a Hugin project of the stitch here");
+  app->add_option("--width", o.options.width,
+                  "panorama width in pixels (height = width / 2); 0 = the lens' resolution")
+      ->capture_default_str();
+  app->add_option("--bands", o.options.bands, "multiband blending levels (0 = hard seams)")
+      ->capture_default_str();
+  app->add_option("--features", o.options.max_features, "SIFT keypoints per shot")
+      ->capture_default_str();
+  app->add_option("--prior-deg", o.options.prior_sigma_deg,
+                  "standard deviation (deg, per axis) of each shot's rotation about the rig "
+                  "model's prediction; larger corrections are flagged")
+      ->capture_default_str();
+  app->add_flag("--refine-intrinsics", o.options.refine_intrinsics,
+                "also refine the lens in the bundle adjustment");
+  app->add_flag("--no-exposure", o.no_exposure, "no per-shot gain compensation");
+  app->add_flag("--no-vignetting", o.no_vignetting, "no vignetting compensation");
+  app->add_option("--threads", o.options.threads, "threads")->capture_default_str();
+  app->add_flag("--strict", o.strict,
+                "exit 3 when the stitch found something wrong (the outputs are still written)");
+}
+
+int runStitch(StitchCli& c, std::ostream& out, std::ostream& err) {
+  auto cal = readCalibration(c.calibration);
+  if (!cal) {
+    err << "relcam-calib: " << cal.error().describe() << "\n";
+    return 1;
+  }
+  c.options.exposure = !c.no_exposure;
+  c.options.vignetting = !c.no_vignetting;
+  c.options.progress = [&err](const std::string& m) { err << m << "\n"; };
+  auto r = stitchCapture(c.dir, *cal, c.options);
+  if (!r) {
+    err << "relcam-calib: " << r.error().describe() << "\n";
+    return 1;
+  }
+  if (auto w = writePanoramaExr(c.out, *r); !w) {
+    err << "relcam-calib: " << w.error().describe() << "\n";
+    return 1;
+  }
+  err << "wrote " << c.out << "\n";
+  if (!c.report.empty()) {
+    if (auto w = writeFileAtomic(c.report, stitchReport(*r).dump(2) + "\n"); !w) {
+      err << "relcam-calib: " << w.error().describe() << "\n";
+      return 1;
+    }
+    err << "wrote " << c.report << "\n";
+  }
+  if (!c.pto.empty()) {
+    if (auto w = writePto(c.pto, *r, c.dir); !w) {
+      err << "relcam-calib: " << w.error().describe() << "\n";
+      return 1;
+    }
+    err << "wrote " << c.pto << "\n";
+  }
+  std::size_t placed = 0;
+  for (const auto& s : r->shots) placed += s.from_features ? 1 : 0;
+  out << fmt::format(
+      "stitch: {} of {} shots placed by features ({} from the rig model alone), coverage {:.3f} "
+      "%\n",
+      placed, r->shots.size(), r->shots.size() - placed, 100.0 * r->coverage);
+  out << fmt::format(
+      "residuals: RMS {:.3f} px, median {:.3f} px over {} observations of {} tracks ({} "
+      "outliers dropped)\n",
+      r->rms_px, r->median_px, r->observations, r->tracks, r->outliers);
+  out << fmt::format(
+      "parallax: median {:.3f} px, max {:.2f} px{}\n", r->parallax_median_px, r->parallax_max_px,
+      r->nearest_feature_m > 0 ? fmt::format(", nearest feature {:.2f} m", r->nearest_feature_m)
+                               : std::string());
+  const auto& t = r->timings;
+  out << fmt::format(
+      "time: {:.2f} s (read {:.2f}, features {:.2f}, matching {:.2f}, adjustment {:.2f}, "
+      "photometry {:.2f}, blending {:.2f})\n",
+      t.total_s, t.load_s, t.features_s, t.matching_s, t.adjust_s, t.photometric_s, t.blend_s);
+  for (const auto& d : r->diagnostics) out << "warning: " << d << "\n";
+  return c.strict && !r->diagnostics.empty() ? 3 : 0;
+}
+
 }  // namespace
 
 int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
@@ -335,6 +434,15 @@ int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostr
       "after moving the camera: calibrates a new capture and exits 0 when the optical "
       "centre is within --threshold-mm of the tilt axis, 1 otherwise");
   addCommon(ver_cmd, ver_opt);
+  StitchCli stitch_opt;
+  CLI::App* stitch_cmd = app.add_subcommand(
+      "stitch",
+      "stitch a capture set into a 4-pi equirectangular panorama with the rig calibration: "
+      "rotations predicted from the commanded angles, features matched between predicted "
+      "overlaps, a rig-aware bundle adjustment, exposure and vignetting compensation, "
+      "multiband blending (docs/stitch.md). Exit 0, 1 on failure, 3 with --strict when "
+      "something is wrong (a coverage hole, a textureless or misplaced shot)");
+  addStitch(stitch_cmd, stitch_opt);
 
   std::vector<std::string> rev(args.rbegin(), args.rend());
   try {
@@ -345,14 +453,16 @@ int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostr
   } catch (const CLI::ParseError& e) {
     // Subcommand help and errors.
     if (e.get_exit_code() == 0) {
-      out << (rig_cmd->parsed()   ? rig_cmd->help()
-              : ver_cmd->parsed() ? ver_cmd->help()
-                                  : app.help());
+      out << (rig_cmd->parsed()      ? rig_cmd->help()
+              : ver_cmd->parsed()    ? ver_cmd->help()
+              : stitch_cmd->parsed() ? stitch_cmd->help()
+                                     : app.help());
       return 0;
     }
     err << "relcam-calib: " << e.what() << "\n";
     return 2;
   }
+  if (stitch_cmd->parsed()) return runStitch(stitch_opt, out, err);
   const bool verify = ver_cmd->parsed();
   const CommonOptions& c = verify ? ver_opt : rig_opt;
   auto prepared = prepare(c, err);

@@ -5,29 +5,14 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
-#include <numeric>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
 
+#include "sift_features.h"
+
 namespace relcam::calib {
-namespace {
-
-struct UnionFind {
-  std::vector<std::size_t> parent;
-  explicit UnionFind(std::size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
-  std::size_t find(std::size_t x) {
-    while (parent[x] != x) {
-      parent[x] = parent[parent[x]];
-      x = parent[x];
-    }
-    return x;
-  }
-  void join(std::size_t a, std::size_t b) { parent[find(a)] = find(b); }
-};
-
-}  // namespace
 
 Expected<CalibrationInput> imageObservations(const std::filesystem::path& dir,
                                              const rig::CaptureSet& set, const lens::Lens& nominal,
@@ -60,18 +45,16 @@ Expected<CalibrationInput> imageObservations(const std::filesystem::path& dir,
                   fmt::format("{}: {} x {}, the first shot is {} x {}", shot.file, img.cols,
                               img.rows, in.width, in.height));
     }
-    std::vector<cv::KeyPoint> k;
-    sift->detectAndCompute(img, cv::noArray(), k, desc[i]);
-    for (const auto& p : k) {
-      // OpenCV puts pixel centres at integers; relcam at + 0.5 (docs/conventions.md).
-      kps[i].emplace_back(p.pt.x + 0.5, p.pt.y + 0.5);
-    }
-    st.keypoints += k.size();
+    // Positions in relcam's convention, SIFT's 1/4 px bias corrected (sift_features.h).
+    detail::SiftKeypoints k = detail::detectSift(*sift, img);
+    kps[i] = std::move(k.px);
+    desc[i] = std::move(k.descriptors);
+    st.keypoints += kps[i].size();
   }
   say(fmt::format("features: {} SIFT keypoints in {} shots", st.keypoints, n));
   std::vector<std::size_t> offset(n + 1, 0);
   for (std::size_t i = 0; i < n; ++i) offset[i + 1] = offset[i] + kps[i].size();
-  UnionFind uf(offset[n]);
+  detail::UnionFind uf(offset[n]);
   // Half the diagonal field of view, from the nominal lens.
   const auto corner = nominal.unproject(Eigen::Vector2d(0, 0));
   const double half_diag = corner ? std::acos(std::clamp(corner->x(), -1.0, 1.0)) : 0.5;

@@ -20,6 +20,7 @@
 #include "cli_render.h"
 #include "cli_rig.h"
 #include "metric_options.h"
+#include "relcam/calib/cli.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/plot.h"
 #include "relcam/physics/aberration.h"
@@ -304,6 +305,14 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   CLI::App* pln = detail::addPlanCommand(app, plan_opts);
   auto run_jobs = addJobCommands(app, out, err);
   auto run_cluster = addClusterCommands(app, out, err);
+  CLI::App* stitch = app.add_subcommand(
+      "stitch",
+      "Stitch a capture set into a 4-pi equirectangular EXR with the calibrated rig model: "
+      "relcam stitch CAPTURE_DIR --calibration CAL.yaml --out PANO.exr [--report R.json] "
+      "[--pto FILE.pto] (the same as relcam-calib stitch; docs/stitch.md, `relcam-calib stitch "
+      "--help` lists every option).");
+  stitch->prefix_command();
+  stitch->set_help_flag();  // --help goes to relcam-calib stitch
 
   try {
     app.parse(argc, argv);
@@ -326,6 +335,11 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   if (pln->parsed()) return detail::runPlan(plan_opts, out, err);
   if (auto rc = run_jobs()) return *rc;
   if (auto rc = run_cluster()) return *rc;
+  if (stitch->parsed()) {
+    std::vector<std::string> args = {"stitch"};
+    for (const auto& a : stitch->remaining()) args.push_back(a);
+    return calib::calibMain(args, out, err);
+  }
   return 2;
 }
 

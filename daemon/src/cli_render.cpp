@@ -72,7 +72,9 @@ void addViewOptions(CLI::App* r, RenderOptions& o) {
                 "nearest | bilinear (default) | trilinear | footprint[N] | ssN (N x N samples)");
   r->add_option("--budget-px", o.budget_px,
                 "geometric error budget in output pixels (default 0.05): sizes the table");
-  r->add_option("--backend", o.backend, "gl (OSMesa, default) | cpu (the reference renderer)");
+  r->add_option("--backend", o.backend,
+                "gl (OpenGL: OSMesa, or EGL on a GPU, see --gl-platform; default) | cpu (the "
+                "reference renderer)");
   r->add_option("--samples", o.samples, "cpu backend: N x N samples per pixel (default 4)")
       ->check(CLI::Range(1, 64));
   r->add_option("--threads", o.threads,
@@ -95,6 +97,13 @@ CLI::App* addRenderCommand(CLI::App& app, RenderOptions& o) {
       "Render what an observer sees of a panorama: one frame (--out FRAME.exr|.png), or a "
       "keyframed sequence (--frames N --out DIR/ [--movie FILE.mp4]). Angles in degrees.");
   addViewOptions(r, o);
+  r->add_option("--gl-platform", o.gl_platform,
+                "gl backend's context: auto (EGL on a GPU, else OSMesa; default) | osmesa | egl "
+                "(EGL device platform, headless; Mesa's software device without a GPU); "
+                "docs/egl.md");
+  r->add_option("--egl-device", o.egl_device,
+                "EGL device index (eglQueryDevicesEXT order; default -1: the first GPU)")
+      ->check(CLI::Range(-1, 255));
   r->add_option("--exposure", o.exposure, "PNG: exposure in stops (default 0)");
   r->add_option("--tone-map", o.tone_map, "PNG: clamp (default) | reinhard | aces");
   r->add_option("--frames", o.frames, "sequence length (0: one frame)")
@@ -164,6 +173,11 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
     fmt::print(err, "relcam render: --backend '{}': gl or cpu\n", o.backend);
     return 2;
   }
+  auto gl_platform = render::parseGlPlatform(o.gl_platform);
+  if (!gl_platform) {
+    fmt::print(err, "relcam render: {}\n", gl_platform.error().describe());
+    return 2;
+  }
   std::optional<render::Keyframes> keys;
   if (!o.keyframe.empty()) {
     auto k = render::parseKeyframes(o.keyframe);
@@ -193,6 +207,8 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
   }
   render::FrameRenderer::Options ro;
   ro.backend = backend;
+  ro.gl_platform = *gl_platform;
+  ro.egl_device = o.egl_device;
   ro.rasterizer_threads = o.threads;
   ro.cpu_threads = o.threads;
   ro.reference_samples = o.samples;
@@ -200,6 +216,9 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
   if (!renderer) {
     fmt::print(err, "relcam render: {}\n", renderer.error().describe());
     return 1;
+  }
+  if (!o.quiet && backend == render::Backend::kGl) {
+    fmt::print(err, "relcam render: OpenGL platform {}\n", (*renderer)->glPlatform().describe());
   }
   if (!sequence) {
     render::FrameRenderer::FrameReport rep;

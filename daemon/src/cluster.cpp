@@ -495,17 +495,26 @@ Expected<json> finish(const fs::path& out_dir, const std::function<void(std::str
   auto job = loadStateJob(*st);
   if (!job) return std::unexpected(job.error());
   removeStaleTemporaries(out_dir);
-  // Every frame must be there and decode; name the first few that do not.
+  // Every frame must be there with a readable header of the job's size; name the first few
+  // that are not. (Frames are renamed into place whole, so the header stands for the file;
+  // decoding 10,000 4K frames would make this serial stage the bottleneck.)
   std::vector<std::string> bad;
   int bad_count = 0;
   for (int k = 0; k < job->frames; ++k) {
-    for (const char* ext : {"png", "exr"}) {
-      if (!(std::string_view(ext) == "png" ? job->outputs.png : job->outputs.exr)) continue;
+    auto f = job->frameAt(k);
+    if (!f) return std::unexpected(f.error());
+    const auto& cam = f->settings.camera;
+    for (const std::string& ext : st->frame_files) {
       const fs::path p = out_dir / frameFileName(k, ext);
-      auto img = render::loadImage(p);
-      if (!img) {
-        if (bad.size() < 5)
-          bad.push_back(fmt::format("{} ({})", p.filename().string(), img.error().message));
+      auto h = render::probeImage(p);
+      std::string why;
+      if (!h) {
+        why = h.error().message;
+      } else if (h->width != cam.width || h->height != cam.height) {
+        why = fmt::format("{}x{}, not the job's {}x{}", h->width, h->height, cam.width, cam.height);
+      }
+      if (!why.empty()) {
+        if (bad.size() < 5) bad.push_back(fmt::format("{} ({})", p.filename().string(), why));
         ++bad_count;
       }
     }
@@ -514,10 +523,11 @@ Expected<json> finish(const fs::path& out_dir, const std::function<void(std::str
     std::string list;
     for (const auto& b : bad) list += (list.empty() ? "" : "; ") + b;
     return fail(ErrorCode::kCorrupt,
-                fmt::format("{} frame files are missing or unreadable: {}{}", bad_count, list,
-                            bad_count > int(bad.size()) ? "; ..." : ""));
+                fmt::format("{} frame files are missing or unreadable: {}{} (remove any that are "
+                            "there and submit again: only missing frames are rendered)",
+                            bad_count, list, bad_count > int(bad.size()) ? "; ..." : ""));
   }
-  say(log, fmt::format("all {} frames present and readable", job->frames));
+  say(log, fmt::format("all {} frames present, of the job's size", job->frames));
   std::vector<std::string> outputs;
   for (int k = 0; k < job->frames; ++k) {
     if (job->outputs.png) outputs.push_back(frameFileName(k, "png"));

@@ -148,9 +148,9 @@ class FrameWriter {
 
 Expected<render::FrameRenderer*> RendererCache::get(const Job& job, const std::string& key,
                                                     const render::FrameRenderer::Options& o) {
-  const std::string full =
-      fmt::format("{}|{}|{}|{}|{}|{}", key, int(o.backend), o.rasterizer_threads, o.cpu_threads,
-                  o.reference_samples, o.table_cache_dir.string());
+  const std::string full = fmt::format(
+      "{}|{}|{}|{}|{}|{}|{}|{}", key, int(o.backend), o.rasterizer_threads, o.cpu_threads,
+      o.reference_samples, o.table_cache_dir.string(), int(o.gl_platform), o.egl_device);
   if (renderer_ && full == key_) {
     ++hits_;
     return renderer_.get();

@@ -13,6 +13,9 @@
 namespace relcam::render {
 namespace {
 
+void* osmesaProc(const char* name) { return reinterpret_cast<void*>(OSMesaGetProcAddress(name)); }
+void osmesaRelease() { OSMesaMakeCurrent(nullptr, nullptr, 0, 0, 0); }
+
 class OsMesaContext final : public GlContext {
  public:
   OsMesaContext(OSMesaContext ctx) : ctx_(ctx), buffer_(16 * 16 * 4) {}
@@ -20,16 +23,24 @@ class OsMesaContext final : public GlContext {
   OsMesaContext(const OsMesaContext&) = delete;
   OsMesaContext& operator=(const OsMesaContext&) = delete;
 
-  bool bind() { return OSMesaMakeCurrent(ctx_, buffer_.data(), GL_UNSIGNED_BYTE, 16, 16); }
-  void makeCurrent() override { bind(); }
-  std::string describe() const override { return detail::glDescribe(); }
+  bool bind() {
+    detail::enterLibrary(&osmesaProc, &osmesaRelease);
+    return OSMesaMakeCurrent(ctx_, buffer_.data(), GL_UNSIGNED_BYTE, 16, 16);
+  }
+  Expected<void> makeCurrent() override {
+    if (!bind()) return fail(ErrorCode::kUnsupported, "OSMesaMakeCurrent failed");
+    // Another library's context (EGL) may have been current: its entry points go.
+    return detail::useGl(&osmesaProc);
+  }
+  /// Read once, while this context is current: right whichever context is current later.
+  void readStrings() { description_ = detail::glDescribe(); }
+  std::string describe() const override { return description_; }
 
  private:
   OSMesaContext ctx_;
   std::vector<unsigned char> buffer_;
+  std::string description_;
 };
-
-void* osmesaProc(const char* name) { return reinterpret_cast<void*>(OSMesaGetProcAddress(name)); }
 
 }  // namespace
 
@@ -60,6 +71,7 @@ Expected<std::unique_ptr<GlContext>> createOsMesaContext(int rasterizer_threads)
   auto context = std::make_unique<OsMesaContext>(ctx);
   if (!context->bind()) return fail(ErrorCode::kUnsupported, "OSMesaMakeCurrent failed");
   if (auto ok = detail::loadGl(&osmesaProc); !ok) return std::unexpected(ok.error());
+  context->readStrings();
   return std::unique_ptr<GlContext>(std::move(context));
 }
 

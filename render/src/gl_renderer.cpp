@@ -22,11 +22,13 @@ extern const std::string_view kFragmentShader;
 
 namespace {
 ProcLoader g_loader = nullptr;
+ProcLoader g_loaded = nullptr;  // the loader of the functions loaded now (null: none, or failed)
 GLADapiproc loadProc(const char* name) { return reinterpret_cast<GLADapiproc>(g_loader(name)); }
 }  // namespace
 
 Expected<void> loadGl(ProcLoader loader) {
   g_loader = loader;
+  g_loaded = nullptr;
   const int version = gladLoadGL(&loadProc);
   if (version == 0) return fail(ErrorCode::kUnsupported, "could not load OpenGL functions");
   if (GLAD_VERSION_MAJOR(version) < 4 ||
@@ -35,7 +37,26 @@ Expected<void> loadGl(ProcLoader loader) {
                 fmt::format("OpenGL 4.5 core is needed; the context offers {}.{}",
                             GLAD_VERSION_MAJOR(version), GLAD_VERSION_MINOR(version)));
   }
+  g_loaded = loader;
   return {};
+}
+
+Expected<void> useGl(ProcLoader loader) {
+  if (loader == g_loaded) return {};
+  return loadGl(loader);
+}
+
+namespace {
+ProcLoader g_library = nullptr;
+ReleaseCurrent g_library_release = nullptr;
+}  // namespace
+
+void enterLibrary(ProcLoader loader, ReleaseCurrent release) {
+  if (g_library != nullptr && g_library != loader && g_library_release != nullptr) {
+    g_library_release();
+  }
+  g_library = loader;
+  g_library_release = release;
 }
 
 std::string glDescribe() {

@@ -23,7 +23,10 @@ float linearToSrgb(float v) {
   return v <= 0.0031308f ? 12.92f * v : 1.055f * std::pow(v, 1.0f / 2.4f) - 0.055f;
 }
 
-Expected<Image> loadImage(const std::filesystem::path& path) {
+namespace {
+
+/// An image file opened for reading, or an error naming it.
+Expected<std::unique_ptr<OIIO::ImageInput>> openImageInput(const std::filesystem::path& path) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(path, ec)) {
     return fail(ErrorCode::kIo, fmt::format("{}: no such image file", path.string()));
@@ -33,6 +36,22 @@ Expected<Image> loadImage(const std::filesystem::path& path) {
     return fail(ErrorCode::kParse,
                 fmt::format("{}: cannot read image: {}", path.string(), OIIO::geterror()));
   }
+  return in;
+}
+
+}  // namespace
+
+Expected<ImageHeader> probeImage(const std::filesystem::path& path) {
+  auto in = openImageInput(path);
+  if (!in) return std::unexpected(in.error());
+  const OIIO::ImageSpec& spec = (*in)->spec();
+  return ImageHeader{spec.width, spec.height, spec.nchannels};
+}
+
+Expected<Image> loadImage(const std::filesystem::path& path) {
+  auto opened = openImageInput(path);
+  if (!opened) return std::unexpected(opened.error());
+  auto& in = *opened;
   const OIIO::ImageSpec& spec = in->spec();
   if (spec.width <= 0 || spec.height <= 0 || spec.width > kMaxImageSide ||
       spec.height > kMaxImageSide || spec.nchannels <= 0 || spec.depth > 1) {

@@ -161,7 +161,7 @@ Expected<PolarMap> makeReferenceMap(const physics::MetricParams& params, physics
 }
 
 FrameRenderer::~FrameRenderer() {
-  if (context_) context_->makeCurrent();
+  if (context_) (void)context_->makeCurrent();
   gl_.reset();
 }
 
@@ -169,7 +169,10 @@ Expected<std::unique_ptr<FrameRenderer>> FrameRenderer::create(PanoramaSource pa
                                                                const Options& options) {
   std::unique_ptr<FrameRenderer> r(new FrameRenderer(std::move(panorama), options));
   if (options.backend == Backend::kGl) {
-    auto ctx = createOsMesaContext(options.rasterizer_threads);
+    GlContextOptions co;
+    co.rasterizer_threads = options.rasterizer_threads;
+    co.egl_device = options.egl_device;
+    auto ctx = createGlContext(options.gl_platform, co, &r->platform_);
     if (!ctx) return std::unexpected(ctx.error());
     r->context_ = std::move(*ctx);
     auto gl = GlRenderer::create();
@@ -233,7 +236,7 @@ Expected<Image> FrameRenderer::render(const Frame& f, FrameReport* report) {
       cached_key_ = key;
     }
     rep.table = cached_report_;
-    context_->makeCurrent();
+    if (auto ok = context_->makeCurrent(); !ok) return std::unexpected(ok.error());
     if (auto ok = gl_->setView(cached_table_, f.view); !ok) return std::unexpected(ok.error());
     auto img = gl_->render(f.settings, &rep.timing);
     if (!img) return std::unexpected(img.error());

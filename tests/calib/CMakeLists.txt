@@ -17,3 +17,17 @@ target_link_libraries(relcam_calib_image_test PRIVATE relcam::calib fmt::fmt GTe
 add_test(NAME ImageCalibration.RenderedRoomThroughTheTool COMMAND relcam_calib_image_test)
 set_tests_properties(ImageCalibration.RenderedRoomThroughTheTool PROPERTIES
                      LABELS "accuracy;slow" TIMEOUT 600)
+
+# Stitching (calib/stitch.h, docs/stitch.md): simulated 320 x 240 full-sphere captures, a few
+# seconds each; the larger captures are in relcam_calib_stitch_slow_test ("slow").
+find_package(OpenImageIO REQUIRED CONFIG)
+relcam_add_test(relcam_calib_stitch_test LABELS accuracy
+  SOURCES stitch_test.cpp
+  LIBS relcam::calib fmt::fmt OpenImageIO::OpenImageIO)
+
+# The issue's full-size capture (1280 x 720, 65 deg): "slow", out of the default run.
+add_executable(relcam_calib_stitch_slow_test stitch_slow_test.cpp)
+target_link_libraries(relcam_calib_stitch_slow_test PRIVATE relcam::calib fmt::fmt GTest::gtest
+                                                            GTest::gtest_main relcam_warnings)
+add_test(NAME StitchSlow.FullSize1280x720 COMMAND relcam_calib_stitch_slow_test)
+set_tests_properties(StitchSlow.FullSize1280x720 PROPERTIES LABELS "accuracy;slow" TIMEOUT 900)

@@ -7,6 +7,8 @@
 // its estimates are biased (measured: offset 4.5 mm from the truth, fx 0.3 % high while fy is
 // right), so this test asserts the pipeline and prints the errors; the accuracy targets are
 // asserted on synthetic observations (relcam_calib_accuracy_test) until the bias is found.
+// Not SIFT's 1/4 px keypoint bias: correcting it (sift_features.h) moved only cx and cy by
+// -0.25 px; the offset error stayed 4.53 mm (docs/calib.md), so nothing here is tightened.
 #include <gtest/gtest.h>
 #include <unistd.h>
 

@@ -233,6 +233,14 @@ TEST_F(ClusterSeam, StagesInProcess) {
   auto bad = cl::finish(opts_.out_dir, {});
   ASSERT_FALSE(bad);
   EXPECT_NE(bad.error().message.find("frame_00005.exr"), std::string::npos) << bad.error().message;
+  // A frame file that is not an image of the job's size is named too.
+  const std::string good = slurp(opts_.out_dir / "frame_00002.png");
+  std::ofstream(opts_.out_dir / "frame_00002.png") << "not a PNG";
+  auto garbled = cl::finish(opts_.out_dir, {});
+  ASSERT_FALSE(garbled);
+  EXPECT_NE(garbled.error().message.find("frame_00002.png"), std::string::npos)
+      << garbled.error().message;
+  std::ofstream(opts_.out_dir / "frame_00002.png", std::ios::binary) << good;
   auto again = cl::runTask(opts_.out_dir, 1, 2, {});
   ASSERT_TRUE(again) << again.error().describe();
   EXPECT_EQ(again->rendered, 1);

@@ -23,3 +23,8 @@ relcam_add_test(relcam_movie_test LABELS unit
 # The visible-region planner against dense per-pixel evaluation; mask plans (rig).
 relcam_add_test(relcam_visibility_test LABELS unit
   SOURCES visibility_test.cpp LIBS relcam::render relcam::rig)
+
+# The EGL device backend: the platform rule, and (with Mesa's software EGL device) the same
+# frames through EGL and OSMesa.
+relcam_add_test(relcam_gl_egl_test LABELS integration
+  SOURCES gl_egl_test.cpp LIBS relcam::render)

@@ -143,7 +143,8 @@ TEST(CliRender, BadRequestsAreUsageErrorsThatNameTheOption) {
               {{"--keyframe", "v=1@0", "--out", "x.png"}, "--frames"},
               {{"--frames", "3", "--keyframe", "v=1@7", "--out", "d/"}, "outside [0, 1]"},
               {{"--boost", "1.5,0,0", "--out", "x.png"}, "--boost"},
-              {{"--camera", "orthographic", "--out", "x.png"}, "unknown camera"}};
+              {{"--camera", "orthographic", "--out", "x.png"}, "unknown camera"},
+              {{"--gl-platform", "glx", "--out", "x.png"}, "auto, osmesa or egl"}};
   for (const Bad& b : bads) {
     std::vector<std::string> args = base;
     args.insert(args.end(), b.extra.begin(), b.extra.end());

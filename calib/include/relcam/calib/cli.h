@@ -4,6 +4,8 @@
 //   relcam-calib rig CAPTURE_DIR --out CAL.yaml [options]     calibrate the head and the lens
 //   relcam-calib verify CAPTURE_DIR [--threshold-mm T]        after moving the camera: is the
 //                                                             optical centre on the axes now?
+//   relcam-calib stitch CAPTURE_DIR --calibration CAL.yaml --out PANO.exr [--report R.json]
+//                [--pto FILE.pto]                             the 4-pi panorama (stitch.h)
 
 #include <ostream>
 #include <string>

@@ -1,6 +1,7 @@
 #pragma once
 // The OpenGL backend: one set of GLSL 4.50 core shaders that run headless in an OSMesa
-// context (llvmpipe) or in a GLFW window. Per pixel, exactly as design.md's contract says:
+// context (llvmpipe), headless on an EGL device (a GPU, or Mesa's software device; no X, no
+// GBM: docs/egl.md), or in a GLFW window. Per pixel, exactly as design.md's contract says:
 // view direction (output camera) -> boost (analytic) -> metric frame -> GPU table (texel
 // buffer indexed by cos theta_obs; see view_map.h) -> source direction -> cube-map panorama,
 // filtered with the mapping's analytic Jacobian.
@@ -8,6 +9,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "relcam/common/error.h"
 #include "relcam/render/camera.h"
@@ -40,12 +42,86 @@ class GlContext {
  public:
   virtual ~GlContext() = default;
   [[nodiscard]] virtual std::string describe() const = 0;  ///< renderer and version strings
-  virtual void makeCurrent() = 0;
+  /// Makes it current on this thread (an error when that fails, e.g. an EGL context that is
+  /// current on another thread).
+  [[nodiscard]] virtual Expected<void> makeCurrent() = 0;
 };
 
 /// Headless context through OSMesa (llvmpipe). `rasterizer_threads` > 0 sets LP_NUM_THREADS
 /// when the process has not set it (llvmpipe reads it once, at its first context).
 [[nodiscard]] Expected<std::unique_ptr<GlContext>> createOsMesaContext(int rasterizer_threads = 0);
+
+/// One device of eglQueryDevicesEXT (EGL_EXT_device_enumeration).
+struct EglDevice {
+  int index = 0;           ///< position in eglQueryDevicesEXT's list
+  bool software = false;   ///< EGL_MESA_device_software: Mesa's llvmpipe, not a GPU
+  std::string extensions;  ///< the device's extension string
+  std::string drm_node;    ///< its DRM render (or primary) node; empty when it has none
+  /// "EGL device 0 (hardware, /dev/dri/renderD128)" or "EGL device 1 (Mesa software)".
+  [[nodiscard]] std::string describe() const;
+};
+
+/// The EGL devices; an error says why there are none (libEGL without the device extensions,
+/// eglQueryDevicesEXT failing, no device at all).
+[[nodiscard]] Expected<std::vector<EglDevice>> listEglDevices();
+
+struct EglOptions {
+  int device = -1;              ///< index into listEglDevices(); -1: automatic
+  bool allow_software = false;  ///< automatic: Mesa's software device when no GPU is present
+};
+
+/// The device `options` select from `devices`: the index when one is given (any kind),
+/// otherwise the first hardware device, else the first software device when allowed. An error
+/// says why none fits (index out of range, only a software device, no device).
+[[nodiscard]] Expected<int> pickEglDevice(const std::vector<EglDevice>& devices,
+                                          const EglOptions& options);
+
+/// Headless OpenGL 4.5 core context on an EGL device (EGL_EXT_platform_device), surfaceless
+/// (EGL_KHR_surfaceless_context) or on a small pbuffer. describe() gives vendor, renderer and
+/// version, and which EGL device. Every failure is an error that says why. `rasterizer_threads`
+/// as for OSMesa (it matters on the software device only).
+[[nodiscard]] Expected<std::unique_ptr<GlContext>> createEglContext(const EglOptions& options = {},
+                                                                    int rasterizer_threads = 0);
+
+/// Which context renders headless frames.
+enum class GlPlatform {
+  kAuto,    ///< EGL when a hardware (GPU) EGL device is present, else OSMesa
+  kOsMesa,  ///< OSMesa (llvmpipe), the default on machines without a GPU
+  kEgl,     ///< EGL, forced: Mesa's software device is allowed when there is no GPU
+};
+/// auto | osmesa | egl.
+[[nodiscard]] Expected<GlPlatform> parseGlPlatform(std::string_view name);
+[[nodiscard]] std::string_view glPlatformName(GlPlatform platform);
+
+/// Which platform was (or will be) used, and why.
+struct GlPlatformChoice {
+  GlPlatform requested = GlPlatform::kAuto;
+  GlPlatform platform = GlPlatform::kOsMesa;  ///< kOsMesa or kEgl, never kAuto
+  EglOptions egl;                             ///< with kEgl: the device rule
+  std::string reason;
+  /// "egl (auto: EGL device 0 (hardware, /dev/dri/renderD128) is a GPU)".
+  [[nodiscard]] std::string describe() const;
+};
+
+/// The selection rule without creating anything (`devices`: listEglDevices()'s answer).
+/// kOsMesa: OSMesa. kEgl: EGL, device `egl_device` or automatic with software allowed.
+/// kAuto: EGL on the device `pickEglDevice` chooses with software not allowed (with
+/// `egl_device` >= 0: that device, if it is hardware), else OSMesa; the reason says which
+/// device, or why none (the EGL error, or only Mesa's software device).
+[[nodiscard]] GlPlatformChoice chooseGlPlatform(GlPlatform requested,
+                                                const Expected<std::vector<EglDevice>>& devices,
+                                                int egl_device = -1);
+
+struct GlContextOptions {
+  int rasterizer_threads = 0;  ///< LP_NUM_THREADS for llvmpipe (0: its default)
+  int egl_device = -1;         ///< EGL device index (-1: automatic)
+};
+
+/// A headless context on `platform` (chooseGlPlatform over listEglDevices()). Under kAuto an
+/// EGL device that fails (no GL 4.5, a broken driver) falls back to OSMesa, and the reason
+/// says so; kEgl and kOsMesa fail instead. `choice`, when given, receives what was used.
+[[nodiscard]] Expected<std::unique_ptr<GlContext>> createGlContext(
+    GlPlatform platform, const GlContextOptions& options = {}, GlPlatformChoice* choice = nullptr);
 
 struct FrameSettings {
   OutputCamera camera;

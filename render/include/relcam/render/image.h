@@ -33,6 +33,12 @@ inline constexpr int kMaxImageSide = 32768;
 /// linear; float files as linear Rec.709. Missing alpha becomes 1.
 [[nodiscard]] Expected<Image> loadImage(const std::filesystem::path& path);
 
+/// An image file's header: its size and channels, without decoding the pixels.
+struct ImageHeader {
+  int width = 0, height = 0, channels = 0;
+};
+[[nodiscard]] Expected<ImageHeader> probeImage(const std::filesystem::path& path);
+
 using Metadata = std::vector<std::pair<std::string, std::string>>;
 
 /// Linear EXR (half or float), metadata as string attributes ("relcam:KEY"; a "DateTime" entry

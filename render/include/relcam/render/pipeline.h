@@ -1,6 +1,6 @@
 #pragma once
 // One frame from start to end: the panorama (a file or procedural), the map's GPU table sized
-// to the error budget, and a backend (OpenGL through OSMesa, or the CPU reference).
+// to the error budget, and a backend (OpenGL through OSMesa or EGL, or the CPU reference).
 
 #include <filesystem>
 #include <memory>
@@ -73,6 +73,9 @@ class FrameRenderer {
  public:
   struct Options {
     Backend backend = Backend::kGl;
+    /// GL: the context (createGlContext): auto takes EGL on a GPU, else OSMesa.
+    GlPlatform gl_platform = GlPlatform::kAuto;
+    int egl_device = -1;         ///< GL on EGL: the device index (-1: automatic)
     int rasterizer_threads = 0;  ///< GL: LP_NUM_THREADS (0: llvmpipe's default)
     int reference_samples = 4;   ///< CPU: N x N samples per pixel
     int cpu_threads = 0;
@@ -97,11 +100,14 @@ class FrameRenderer {
   [[nodiscard]] Expected<Image> render(const Frame& frame, FrameReport* report = nullptr);
   [[nodiscard]] const PanoramaSource& panorama() const { return panorama_; }
   [[nodiscard]] std::string describeBackend() const;
+  /// GL: which context platform was taken and why (for the CPU backend: default, no reason).
+  [[nodiscard]] const GlPlatformChoice& glPlatform() const { return platform_; }
 
  private:
   FrameRenderer(PanoramaSource p, const Options& o) : panorama_(std::move(p)), options_(o) {}
   PanoramaSource panorama_;
   Options options_;
+  GlPlatformChoice platform_;
   std::unique_ptr<GlContext> context_;
   std::unique_ptr<GlRenderer> gl_;
   std::string cached_key_;
