@@ -157,44 +157,22 @@ Img down(const Img& in, const Boundary& bc) {
   return out;
 }
 
-/// Expand to twice the size (the binomial interpolation of the Laplacian pyramid).
-Img up(const Img& in, const Boundary& bc) {
-  const int w2 = 2 * in.w, h2 = 2 * in.h, c = in.c;
-  Img v(in.w, h2, c);
-  for (int y = 0; y < h2; ++y) {
-    const int k = y / 2;
-    for (int x = 0; x < in.w; ++x) {
-      float* o = v.at(x, y);
-      auto add = [&](int yy, float wgt) {
-        int xx = x;
+/// Doubles one axis (rows when `vertical`, else columns) with the binomial interpolation
+/// weights (1/8, 3/4, 1/8 at even outputs, 1/2, 1/2 at odd ones).
+Img expandAxis(const Img& in, const Boundary& bc, bool vertical) {
+  const int w = vertical ? in.w : 2 * in.w, h = vertical ? 2 * in.h : in.h, c = in.c;
+  Img out(w, h, c);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const int i = vertical ? y : x, k = i / 2;
+      float* o = out.at(x, y);
+      auto add = [&](int j, float wgt) {
+        int xx = vertical ? x : j, yy = vertical ? j : y;
         bc.map(in, xx, yy);
         const float* p = in.at(xx, yy);
         for (int ch = 0; ch < c; ++ch) o[ch] += wgt * p[ch];
       };
-      if (y % 2 == 0) {
-        add(k - 1, 0.125f);
-        add(k, 0.75f);
-        add(k + 1, 0.125f);
-      } else {
-        add(k, 0.5f);
-        add(k + 1, 0.5f);
-      }
-    }
-  }
-  Img out(w2, h2, c);
-  Boundary hb = bc;
-  hb.pole_top = hb.pole_bottom = false;
-  for (int y = 0; y < h2; ++y) {
-    for (int x = 0; x < w2; ++x) {
-      const int k = x / 2;
-      float* o = out.at(x, y);
-      auto add = [&](int xx, float wgt) {
-        int yy = y;
-        hb.map(v, xx, yy);
-        const float* p = v.at(xx, yy);
-        for (int ch = 0; ch < c; ++ch) o[ch] += wgt * p[ch];
-      };
-      if (x % 2 == 0) {
+      if (i % 2 == 0) {
         add(k - 1, 0.125f);
         add(k, 0.75f);
         add(k + 1, 0.125f);
@@ -205,6 +183,15 @@ Img up(const Img& in, const Boundary& bc) {
     }
   }
   return out;
+}
+
+/// Expand to twice the size (the binomial interpolation of the Laplacian pyramid): rows over
+/// the poles, then columns (wrapping in longitude only).
+Img up(const Img& in, const Boundary& bc) {
+  const Img v = expandAxis(in, bc, true);
+  Boundary hb = bc;
+  hb.pole_top = hb.pole_bottom = false;
+  return expandAxis(v, hb, false);
 }
 
 /// Fills the pixels where `valid` is 0 from coarser levels (pull-push), so that the shot's
