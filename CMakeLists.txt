@@ -10,6 +10,7 @@ option(RELCAM_BUILD_TESTS "Build the unit, integration and accuracy tests" ON)
 option(RELCAM_BUILD_BENCHMARKS "Build the speed-against-error benchmark" ON)
 option(RELCAM_WERROR "Treat compiler warnings as errors" OFF)
 option(RELCAM_SANITIZERS "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(RELCAM_FUZZ "Build the libFuzzer targets in tests/fuzz/ (Clang only; the fuzz preset)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
@@ -27,6 +28,17 @@ if(RELCAM_SANITIZERS)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
                       -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+# Fuzzing: coverage instrumentation for everything a fuzzer links; libFuzzer itself
+# (-fsanitize=fuzzer) only on the fuzz targets (tests/fuzz/).
+if(RELCAM_FUZZ)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    add_compile_options(-fsanitize=fuzzer-no-link)
+  else()
+    message(WARNING "RELCAM_FUZZ needs Clang (libFuzzer): no fuzz targets with "
+                    "${CMAKE_CXX_COMPILER_ID}")
+  endif()
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

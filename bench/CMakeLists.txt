@@ -9,3 +9,12 @@ target_include_directories(relcam_render_bench SYSTEM PRIVATE ${OpenCV_INCLUDE_D
 target_compile_definitions(relcam_render_bench PRIVATE RELCAM_BINARY_DIR="${PROJECT_BINARY_DIR}"
                                                        RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(relcam_render_bench relcam)
+
+# relcam's rig-aware stitcher against Hugin on the same simulated captures (bench/STITCH.md,
+# driven by bench/stitch_bench.py). The captures are the stitching tests' fixtures.
+find_package(OpenImageIO REQUIRED CONFIG)
+add_executable(relcam_stitch_bench stitch_bench.cpp)
+target_link_libraries(relcam_stitch_bench PRIVATE relcam::calib relcam::rig relcam::common
+                                                  OpenImageIO::OpenImageIO fmt::fmt
+                                                  nlohmann_json::nlohmann_json relcam_warnings)
+target_include_directories(relcam_stitch_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/calib)

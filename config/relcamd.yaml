@@ -29,6 +29,8 @@ limits:
   max_supersample: 8
   max_keys: 1000
   max_panorama_mb: 2048
+  max_shots: 5000               # shots of a job's capture plan
+  max_stitch_width: 16384       # width of a panorama a job stitches
 
 # Render on a Slurm cluster instead of locally (docs/cluster.md); the output root must be on
 # storage that every node sees. Uncomment to enable.

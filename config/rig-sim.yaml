@@ -6,11 +6,12 @@ mount:
   driver: sim               # sim | maestro
   settle_ms: 300            # mechanical settling after the pulse reaches its target
   poll_ms: 20               # position polling while moving
+  approach_deg: 1.0         # approach every shot from below (backlash settles one way)
   maestro:
     model: micro6           # the controller the simulator emulates
   sim:
     backlash_deg: 0.1       # total play per axis
-    noise_deg: 0.02         # 1-sigma pointing noise per move
+    noise_deg: 0.02         # 1-sigma pointing noise (a seeded hash of the position)
     seed: 1
   axes:
     pan:                    # yaw, positive turning right (docs/conventions.md)

@@ -1,11 +1,28 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package that relcam's build, tests and demo need.
 # Idempotent: when everything is present it only runs dpkg-query and exits.
+#
+#   scripts/install-deps.sh            the build, tests and demo (what CI installs)
+#   scripts/install-deps.sh --bench    also the optional benchmark tools (Hugin's command-line
+#                                      tools and enblend for bench/stitch_bench.py); the same
+#                                      with RELCAM_BENCH_DEPS=1
 set -euo pipefail
+
+bench="${RELCAM_BENCH_DEPS:-0}"
+for arg in "$@"; do
+  case "$arg" in
+    --bench) bench=1 ;;
+    *) echo "usage: $0 [--bench]" >&2; exit 2 ;;
+  esac
+done
 
 PACKAGES=(
   # toolchain
   build-essential cmake ninja-build pkg-config git clang-format clang-tidy
+  # fuzzing (tests/fuzz/, the fuzz preset): Clang 19, as Debian's clang (14) lacks what
+  # libstdc++ 12's <expected> needs (__cpp_concepts >= 202002L); libFuzzer and the sanitizer
+  # runtimes (a Recommends, skipped by --no-install-recommends); llvm-symbolizer for the stacks
+  clang-19 libclang-rt-19-dev llvm-19
   # libraries
   libeigen3-dev libboost-dev libspdlog-dev libfmt-dev libcli11-dev nlohmann-json3-dev libxxhash-dev
   # tests and benchmarks
@@ -25,6 +42,11 @@ PACKAGES=(
   # cluster: a one-node Slurm cluster for the tests and bench/scale_bench.py (slurmctld, slurmd, munge)
   slurm-wlm munge
 )
+if [ "$bench" = 1 ]; then
+  # opt-in: bench/stitch_bench.py's comparison with Hugin (pto_gen, cpfind, cpclean,
+  # autooptimiser, pano_modify, nona; enblend)
+  PACKAGES+=(hugin-tools enblend)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -41,3 +41,8 @@ add_subdirectory(render)
 add_subdirectory(rig)
 add_subdirectory(daemon)
 add_subdirectory(calib)
+
+# libFuzzer targets: only with Clang and -DRELCAM_FUZZ=ON (the fuzz preset; scripts/test.sh).
+if(RELCAM_FUZZ AND CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  add_subdirectory(fuzz)
+endif()

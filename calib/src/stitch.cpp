@@ -586,7 +586,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
     ceres::Solver::Options so;
     so.linear_solver_type = ceres::DENSE_SCHUR;
     so.linear_solver_ordering.reset(ordering);
-    so.num_threads = std::max(1, opt.threads);
+    so.num_threads = opt.deterministic ? 1 : std::max(1, opt.threads);
     so.max_num_iterations = opt.max_iterations;
     so.function_tolerance = 1e-10;
     so.parameter_tolerance = 1e-12;

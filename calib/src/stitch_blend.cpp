@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <condition_variable>
 #include <mutex>
 #include <numbers>
 #include <thread>
@@ -522,13 +523,27 @@ BlendOutput blendPanorama(const std::vector<PlacedShot>& shots, const lens::Lens
     acc.emplace_back(W >> l, H >> l, 3);
     wacc.emplace_back(W >> l, H >> l, 1);
   }
+  // Shots are warped and decomposed in parallel but added to the accumulators in shot order, so
+  // the float sums (and the panorama's bytes) do not depend on thread scheduling.
   std::mutex acc_mutex;
+  std::condition_variable acc_turn;
+  std::size_t next_acc = 0;
+  auto inTurn = [&](std::size_t i, auto&& add) {
+    std::unique_lock lock(acc_mutex);
+    acc_turn.wait(lock, [&] { return next_acc == i; });
+    add();
+    next_acc = i + 1;
+    acc_turn.notify_all();
+  };
   const int margin = 4 << levels;
   const int step = 1 << levels;
   std::atomic<std::size_t> next_shot{0};
   auto work = [&] {
     for (std::size_t i = next_shot++; i < n; i = next_shot++) {
-      if (lab_y1[i] < 0) continue;
+      if (lab_y1[i] < 0) {
+        inTurn(i, [] {});
+        continue;
+      }
       // The window: rows and (circular) columns of its seam region, with a margin, aligned.
       int y0 = std::max(0, (lab_y0[i] - margin) / step * step);
       int y1 = std::min(H, ((lab_y1[i] + 1 + margin + step - 1) / step) * step);
@@ -588,17 +603,18 @@ BlendOutput blendPanorama(const std::vector<PlacedShot>& shots, const lens::Lens
         }
       }
       if (levels == 0) {
-        std::scoped_lock lock(acc_mutex);
-        for (int yy = 0; yy < rows; ++yy) {
-          for (int xx = 0; xx < cw; ++xx) {
-            const float m = mask.at(xx, yy)[0];
-            if (m == 0) continue;
-            const int x = (c0 + xx) % W;
-            float* a = acc[0].at(x, y0 + yy);
-            for (int ch = 0; ch < 3; ++ch) a[ch] += m * warped.at(xx, yy)[ch];
-            wacc[0].at(x, y0 + yy)[0] += m;
+        inTurn(i, [&] {
+          for (int yy = 0; yy < rows; ++yy) {
+            for (int xx = 0; xx < cw; ++xx) {
+              const float m = mask.at(xx, yy)[0];
+              if (m == 0) continue;
+              const int x = (c0 + xx) % W;
+              float* a = acc[0].at(x, y0 + yy);
+              for (int ch = 0; ch < 3; ++ch) a[ch] += m * warped.at(xx, yy)[ch];
+              wacc[0].at(x, y0 + yy)[0] += m;
+            }
           }
-        }
+        });
         continue;
       }
       pullPush(warped, valid, bc, levels + 2);
@@ -615,23 +631,24 @@ BlendOutput blendPanorama(const std::vector<PlacedShot>& shots, const lens::Lens
         for (std::size_t k = 0; k < lp.d.size(); ++k) lp.d[k] -= u.d[k];
       }
       lap[static_cast<std::size_t>(levels)] = gp[static_cast<std::size_t>(levels)];
-      std::scoped_lock lock(acc_mutex);
-      for (int l = 0; l <= levels; ++l) {
-        const Img& lp = lap[static_cast<std::size_t>(l)];
-        const Img& mk = mp[static_cast<std::size_t>(l)];
-        const int wl = W >> l;
-        for (int yy = 0; yy < lp.h; ++yy) {
-          for (int xx = 0; xx < lp.w; ++xx) {
-            const float m = mk.at(xx, yy)[0];
-            if (m <= 0) continue;
-            const int x = ((c0 >> l) + xx) % wl, y = (y0 >> l) + yy;
-            float* a = acc[static_cast<std::size_t>(l)].at(x, y);
-            const float* v = lp.at(xx, yy);
-            for (int ch = 0; ch < 3; ++ch) a[ch] += m * v[ch];
-            wacc[static_cast<std::size_t>(l)].at(x, y)[0] += m;
+      inTurn(i, [&] {
+        for (int l = 0; l <= levels; ++l) {
+          const Img& lp = lap[static_cast<std::size_t>(l)];
+          const Img& mk = mp[static_cast<std::size_t>(l)];
+          const int wl = W >> l;
+          for (int yy = 0; yy < lp.h; ++yy) {
+            for (int xx = 0; xx < lp.w; ++xx) {
+              const float m = mk.at(xx, yy)[0];
+              if (m <= 0) continue;
+              const int x = ((c0 >> l) + xx) % wl, y = (y0 >> l) + yy;
+              float* a = acc[static_cast<std::size_t>(l)].at(x, y);
+              const float* v = lp.at(xx, yy);
+              for (int ch = 0; ch < 3; ++ch) a[ch] += m * v[ch];
+              wacc[static_cast<std::size_t>(l)].at(x, y)[0] += m;
+            }
           }
         }
-      }
+      });
     }
   };
   {

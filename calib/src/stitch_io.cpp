@@ -107,7 +107,8 @@ nlohmann::json stitchReport(const StitchResult& r) {
       {"pairs", pairs}};
 }
 
-Expected<void> writePanoramaExr(const fs::path& path, const StitchResult& r) {
+Expected<void> writePanoramaExr(const fs::path& path, const StitchResult& r,
+                                const std::string& date_time) {
   const Panorama& p = r.panorama;
   if (p.width <= 0 || p.height <= 0) {
     return fail(ErrorCode::kInvalidArgument, "no panorama to write (stitched without blending)");
@@ -122,6 +123,7 @@ Expected<void> writePanoramaExr(const fs::path& path, const StitchResult& r) {
   spec.attribute("compression", "zip");
   spec.attribute("oiio:ColorSpace", "Linear");
   spec.attribute("Software", "relcam stitch");
+  if (!date_time.empty()) spec.attribute("DateTime", date_time);
   spec.attribute("relcam:stitch_report", stitchReport(r).dump());
   spec.attribute("relcam:coverage_percent", static_cast<float>(100.0 * r.coverage));
   spec.attribute("relcam:residual_rms_px", static_cast<float>(r.rms_px));

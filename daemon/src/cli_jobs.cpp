@@ -261,6 +261,7 @@ int runForeground(const JobCliOptions& o, std::ostream& out, std::ostream& err) 
   Roots roots;
   roots.inputs.push_back(fs::absolute(o.job_file).parent_path());
   roots.inputs.push_back(RELCAM_DATA_DIR);
+  roots.inputs.push_back(RELCAM_CONFIG_DIR);  // rig configurations and their calibrations
   for (const auto& r : o.roots) roots.inputs.push_back(r);
   auto resolved = roots.resolved();
   if (!resolved) {
@@ -368,7 +369,7 @@ std::function<std::optional<int>()> addJobCommands(CLI::App& app, std::ostream& 
       "run",
       "Run a job file in the foreground, without the daemon: the same pipeline and "
       "checkpoints (run it again after an interruption and it resumes). Paths in the job "
-      "are confined to the job file's directory, relcam's data directory and --root.");
+      "are confined to the job file's directory, relcam's data and config directories and --root.");
   run->add_option("JOB", o->job_file, "job file (YAML)")->required();
   run->add_option("--out", o->out_dir, "output directory (default out/NAME)");
   run->add_option("--root", o->roots, "another directory the job may read from");

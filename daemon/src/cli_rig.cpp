@@ -26,6 +26,7 @@
 #include <ostream>
 #include <string>
 
+#include "relcam/render/panorama.h"
 #include "relcam/rig/capture_session.h"
 #include "relcam/rig/rig_config.h"
 
@@ -44,6 +45,7 @@ struct RigCliOptions {
   int stops = 1;
   std::string dolly_range;
   std::string out_dir;
+  std::string scene;  ///< simulated camera: the far environment, a panorama file
   bool no_resume = false;
   int max_attempts = 3;
   CLI::App* status = nullptr;
@@ -158,8 +160,21 @@ int runCapture(const RigCliOptions& o, std::ostream& out, std::ostream& err) {
     fmt::print(err, "relcam capture: {}\n", cfg.error().describe());
     return 2;
   }
+  rig::Environment environment;
+  if (!o.scene.empty()) {
+    if (cfg->camera_driver != "sim") {
+      fmt::print(err, "relcam capture: --scene needs the simulated camera (camera.driver: sim)\n");
+      return 2;
+    }
+    auto env = render::panoramaEnvironment(o.scene);
+    if (!env) {
+      fmt::print(err, "relcam capture: --scene: {}\n", env.error().describe());
+      return 2;
+    }
+    environment = std::move(*env);
+  }
   auto clock = clockFor(*cfg);
-  auto r = rig::makeRig(*cfg, *clock);
+  auto r = rig::makeRig(*cfg, *clock, environment);
   if (!r) {
     fmt::print(err, "relcam capture: {}\n", r.error().describe());
     return exitCode(r.error());
@@ -178,7 +193,9 @@ int runCapture(const RigCliOptions& o, std::ostream& out, std::ostream& err) {
   co.out_dir = o.out_dir;
   co.resume = !o.no_resume;
   co.max_attempts = o.max_attempts;
+  co.approach_deg = cfg->approach_deg;
   co.rig_json = cfg->toJson();
+  if (!o.scene.empty()) co.rig_json["scene_panorama"] = o.scene;
   co.truth = r->truth();
   co.progress = [&err](const rig::CaptureProgress& p) {
     using E = rig::CaptureProgress::Event;
@@ -253,6 +270,9 @@ std::function<std::optional<int>()> addRigCommands(CLI::App& app, std::ostream& 
       ->check(CLI::Range(1, 10000));
   o->capture->add_option("--dolly-mm", o->dolly_range, "dolly range A:B in millimetres");
   o->capture->add_option("--out", o->out_dir, "capture-set directory")->required();
+  o->capture->add_option("--scene", o->scene,
+                         "simulated camera only: the far environment it photographs, a panorama "
+                         "file (default: the procedural sky and ground)");
   o->capture->add_flag("--no-resume", o->no_resume, "fail if --out already holds a capture set");
   o->capture->add_option("--max-attempts", o->max_attempts, "attempts per shot (default 3)")
       ->check(CLI::Range(1, 100));

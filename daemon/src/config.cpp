@@ -52,7 +52,9 @@ nlohmann::json limitsToJson(const JobLimits& l) {
           {"max_supersample", l.max_supersample},
           {"max_keys", l.max_keys},
           {"min_budget_px", l.min_budget_px},
-          {"max_panorama_bytes", l.max_panorama_bytes}};
+          {"max_panorama_bytes", l.max_panorama_bytes},
+          {"max_shots", l.max_shots},
+          {"max_stitch_width", l.max_stitch_width}};
 }
 
 JobLimits limitsFromJson(const nlohmann::json& j) {
@@ -65,6 +67,8 @@ JobLimits limitsFromJson(const nlohmann::json& j) {
   l.max_keys = j.value("max_keys", l.max_keys);
   l.min_budget_px = j.value("min_budget_px", l.min_budget_px);
   l.max_panorama_bytes = j.value("max_panorama_bytes", l.max_panorama_bytes);
+  l.max_shots = j.value("max_shots", l.max_shots);
+  l.max_stitch_width = j.value("max_stitch_width", l.max_stitch_width);
   return l;
 }
 
@@ -114,8 +118,10 @@ Expected<DaemonConfig> loadDaemonConfig(const fs::path& path) {
     auto keys = l->optionalInteger("max_keys", j.max_keys, 1, 100000);
     auto mb = l->optionalInteger("max_panorama_mb",
                                  static_cast<long long>(j.max_panorama_bytes >> 20), 1, 1 << 20);
+    auto shots = l->optionalInteger("max_shots", j.max_shots, 1, 100000);
+    auto sw = l->optionalInteger("max_stitch_width", j.max_stitch_width, 64, 65536);
     auto ts = l->optional<double>("max_total_samples", j.max_total_samples);
-    for (auto* e : {&w, &h, &fr, &ss, &keys, &mb}) {
+    for (auto* e : {&w, &h, &fr, &ss, &keys, &mb, &shots, &sw}) {
       if (!*e) return std::unexpected(e->error());
     }
     if (!ts) return std::unexpected(ts.error());
@@ -126,6 +132,8 @@ Expected<DaemonConfig> loadDaemonConfig(const fs::path& path) {
     j.max_frames = int(*fr);
     j.max_supersample = int(*ss);
     j.max_keys = int(*keys);
+    j.max_shots = int(*shots);
+    j.max_stitch_width = int(*sw);
     j.max_panorama_bytes = std::uintmax_t(*mb) << 20;
     j.max_total_samples = *ts;
   }

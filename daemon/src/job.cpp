@@ -7,9 +7,12 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
+#include "relcam/calib/calibration_file.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/sphere.h"
 #include "relcam/common/yaml.h"
+#include "relcam/rig/capture_plan.h"
+#include "relcam/rig/rig_config.h"
 
 namespace relcam::daemon {
 
@@ -374,6 +377,108 @@ Expected<void> parseOutputs(const Node& n, Job& job) {
   return f.finish();
 }
 
+/// A path the job names, confined to the input roots; errors name the field.
+Expected<fs::path> confinedPath(Fields& f, std::string_view key, const Roots& roots,
+                                InputKind kind = InputKind::kFile) {
+  RELCAM_TRY(n, f.required(key));
+  if (!n->isScalar() || n->scalar().empty()) {
+    return std::unexpected(at(*n, f.field(key), "expected a path"));
+  }
+  auto p = confineInput(n->scalar(), roots, kind);
+  if (!p) return std::unexpected(at(*n, f.field(key), p.error().message));
+  return *p;
+}
+
+Expected<void> parseCapture(const Node& n, Job& job, const Roots& roots, const JobLimits& limits) {
+  RELCAM_TRY(f, Fields::of(n, "capture"));
+  CaptureStage c;
+  RELCAM_TRY(rig, confinedPath(f, "rig", roots));
+  c.rig = rig;
+  // The rig configuration is read now: its errors (file:line:column) come at submit time.
+  auto cfg = rig::loadRigConfig(c.rig);
+  if (!cfg) return std::unexpected(at(*f.optional("rig"), f.field("rig"), cfg.error().message));
+  RELCAM_TRY(plan, f.text("plan", "full"));
+  const Node* plan_node = f.optional("plan");
+  std::optional<rig::Region> region;
+  if (plan.starts_with("region:")) {
+    auto g = rig::parseRegion(std::string_view(plan).substr(7));
+    if (!g) return std::unexpected(at(*plan_node, f.field("plan"), g.error().message));
+    region = *g;
+  } else if (plan != "full" && plan != "render") {
+    return std::unexpected(at(*plan_node, f.field("plan"),
+                              fmt::format("'{}' is not one of full, render, "
+                                          "region:YAW_MIN:YAW_MAX:PITCH_MIN:PITCH_MAX",
+                                          plan)));
+  }
+  c.plan = plan;
+  RELCAM_TRY(overlap, f.number("overlap", 0.25, 0.0, 0.9));
+  c.overlap = overlap;
+  RELCAM_TRY(attempts, f.integer("max_attempts", 3, 1, 100));
+  c.max_attempts = int(attempts);
+  if (f.optional("scene") != nullptr) {
+    if (cfg->camera_driver != "sim") {
+      return std::unexpected(at(*f.optional("scene"), f.field("scene"),
+                                fmt::format("only a simulated camera photographs a panorama; "
+                                            "{} has camera driver '{}'",
+                                            c.rig.filename().string(), cfg->camera_driver)));
+    }
+    RELCAM_TRY(scene, confinedPath(f, "scene", roots));
+    std::error_code ec;
+    const auto size = fs::file_size(scene, ec);
+    if (ec || size > limits.max_panorama_bytes) {
+      return std::unexpected(at(*f.optional("scene"), f.field("scene"),
+                                fmt::format("{} bytes exceed the panorama limit of {}", size,
+                                            limits.max_panorama_bytes)));
+    }
+    c.scene = scene;
+  }
+  if (auto ok = f.finish(); !ok) return std::unexpected(ok.error());
+  if (plan != "render") {
+    rig::PlanRequest rq;
+    rq.hfov_deg = cfg->camera.hfov_deg;
+    rq.vfov_deg = rig::verticalFov(cfg->camera.hfov_deg, cfg->camera.width, cfg->camera.height);
+    rq.overlap = c.overlap;
+    rq.region = region;
+    auto made = rig::CapturePlan::make(rq);
+    if (!made) return std::unexpected(at(n, "capture", made.error().message));
+    c.plan_shots = made->shots().size();
+    if (auto ok = made->checkLimits(
+            rig::MountLimits{cfg->mount.pan.limits, cfg->mount.tilt.limits, std::nullopt});
+        !ok) {
+      return std::unexpected(at(n, "capture", ok.error().message));
+    }
+    if (c.plan_shots > std::size_t(limits.max_shots)) {
+      return std::unexpected(at(n, "capture",
+                                fmt::format("the plan has {} shots, more than the limit of {}",
+                                            c.plan_shots, limits.max_shots)));
+    }
+  }
+  job.capture = std::move(c);
+  return {};
+}
+
+Expected<void> parseStitch(const Node& n, Job& job, const Roots& roots, const JobLimits& limits) {
+  RELCAM_TRY(f, Fields::of(n, "stitch"));
+  StitchStage st;
+  RELCAM_TRY(cal, confinedPath(f, "calibration", roots));
+  st.calibration = cal;
+  if (auto c = calib::readCalibration(st.calibration); !c) {
+    return std::unexpected(
+        at(*f.optional("calibration"), f.field("calibration"), c.error().message));
+  }
+  RELCAM_TRY(width, f.integer("width", 0, 0, limits.max_stitch_width));
+  if (width != 0 && (width < 64 || width % 2 != 0)) {
+    return std::unexpected(
+        at(*f.optional("width"), f.field("width"), "an even width of at least 64 (0: the lens')"));
+  }
+  st.width = int(width);
+  RELCAM_TRY(bands, f.integer("bands", 5, 0, 10));
+  st.bands = int(bands);
+  if (auto ok = f.finish(); !ok) return std::unexpected(ok.error());
+  job.stitch = std::move(st);
+  return {};
+}
+
 }  // namespace
 
 bool validJobName(std::string_view name) {
@@ -425,34 +530,72 @@ Expected<Job> parseJob(std::string_view text, const std::string& file_name, cons
   job.name = name;
   RELCAM_TRY(priority, f.integer("priority", 0, -100, 100));
   job.priority = int(priority);
-  RELCAM_TRY(pano_node, f.required("panorama"));
-  if (!pano_node->isScalar()) {
-    return std::unexpected(at(*pano_node, "panorama", "expected a path or grid / directions"));
+  // The panorama: a file or a procedural one, or the rig's (capture or capture_set, then stitch).
+  const Node* pano_node = f.optional("panorama");
+  const Node* capture_node = f.optional("capture");
+  const Node* set_node = f.optional("capture_set");
+  const Node* stitch_node = f.optional("stitch");
+  const int sources =
+      int(pano_node != nullptr) + int(capture_node != nullptr) + int(set_node != nullptr);
+  if (sources != 1) {
+    const Node* second =
+        sources == 0 ? &root : (pano_node && capture_node ? capture_node : set_node);
+    const char* key = sources == 0             ? "panorama"
+                      : second == capture_node ? "capture"
+                                               : "capture_set";
+    return std::unexpected(
+        at(*second, key, "name exactly one of panorama, capture and capture_set"));
   }
-  job.panorama = pano_node->scalar();
-  const bool procedural =
-      job.panorama == "grid" || job.panorama == "directions" || job.panorama.starts_with("grid:");
-  if (procedural) {
-    if (job.panorama.starts_with("grid:")) {
-      const std::string w = job.panorama.substr(5);
-      const bool digits =
-          !w.empty() && w.size() <= 5 &&
-          std::all_of(w.begin(), w.end(), [](char c) { return c >= '0' && c <= '9'; });
-      if (!digits || std::stoi(w) < 16 || std::stoi(w) > 16384) {
-        return std::unexpected(at(*pano_node, "panorama", "grid:WIDTH needs WIDTH in 16..16384"));
+  if (pano_node != nullptr) {
+    if (stitch_node != nullptr) {
+      return std::unexpected(
+          at(*stitch_node, "stitch",
+             "needs capture or capture_set (a panorama file is already stitched)"));
+    }
+    if (!pano_node->isScalar()) {
+      return std::unexpected(at(*pano_node, "panorama", "expected a path or grid / directions"));
+    }
+    job.panorama = pano_node->scalar();
+    const bool procedural =
+        job.panorama == "grid" || job.panorama == "directions" || job.panorama.starts_with("grid:");
+    if (procedural) {
+      if (job.panorama.starts_with("grid:")) {
+        const std::string w = job.panorama.substr(5);
+        const bool digits =
+            !w.empty() && w.size() <= 5 &&
+            std::all_of(w.begin(), w.end(), [](char c) { return c >= '0' && c <= '9'; });
+        if (!digits || std::stoi(w) < 16 || std::stoi(w) > 16384) {
+          return std::unexpected(at(*pano_node, "panorama", "grid:WIDTH needs WIDTH in 16..16384"));
+        }
       }
+    } else {
+      auto p = confineInput(job.panorama, roots);
+      if (!p) return std::unexpected(at(*pano_node, "panorama", p.error().message));
+      std::error_code ec;
+      const auto size = fs::file_size(*p, ec);
+      if (ec || size > limits.max_panorama_bytes) {
+        return std::unexpected(at(*pano_node, "panorama",
+                                  fmt::format("{} bytes exceed the panorama limit of {}", size,
+                                              limits.max_panorama_bytes)));
+      }
+      job.panorama_path = *p;
     }
   } else {
-    auto p = confineInput(job.panorama, roots);
-    if (!p) return std::unexpected(at(*pano_node, "panorama", p.error().message));
-    std::error_code ec;
-    const auto size = fs::file_size(*p, ec);
-    if (ec || size > limits.max_panorama_bytes) {
-      return std::unexpected(at(*pano_node, "panorama",
-                                fmt::format("{} bytes exceed the panorama limit of {}", size,
-                                            limits.max_panorama_bytes)));
+    if (stitch_node == nullptr) {
+      return std::unexpected(at(capture_node ? *capture_node : *set_node,
+                                capture_node ? "capture" : "capture_set",
+                                "needs a stitch section (the rig's calibration)"));
     }
-    job.panorama_path = *p;
+    if (capture_node != nullptr) {
+      if (auto ok = parseCapture(*capture_node, job, roots, limits); !ok)
+        return std::unexpected(ok.error());
+    } else {
+      RELCAM_TRY(set, confinedPath(f, "capture_set", roots, InputKind::kDirectory));
+      job.capture_set = set;
+    }
+    if (auto ok = parseStitch(*stitch_node, job, roots, limits); !ok)
+      return std::unexpected(ok.error());
+    job.panorama = "stitched";
   }
   RELCAM_TRY(render_node, f.required("render"));
   if (auto ok = parseRender(*render_node, job, limits); !ok) return std::unexpected(ok.error());
@@ -524,7 +667,24 @@ std::string describeJob(const Job& job) {
   j["version"] = job.version;
   j["name"] = job.name;
   j["priority"] = job.priority;
-  j["panorama"] = job.panorama_path ? job.panorama_path->string() : job.panorama;
+  if (job.stitch) {
+    // What the stitched panorama depends on (its path, OUT/panorama.exr, is the runner's).
+    if (job.capture) {
+      const CaptureStage& cs = *job.capture;
+      j["capture"] = {{"rig", cs.rig.string()},
+                      {"plan", cs.plan},
+                      {"overlap", cs.overlap},
+                      {"max_attempts", cs.max_attempts},
+                      {"scene", cs.scene ? cs.scene->string() : ""}};
+    } else {
+      j["capture_set"] = job.capture_set->string();
+    }
+    j["stitch"] = {{"calibration", job.stitch->calibration.string()},
+                   {"width", job.stitch->width},
+                   {"bands", job.stitch->bands}};
+  } else {
+    j["panorama"] = job.panorama_path ? job.panorama_path->string() : job.panorama;
+  }
   j["metric"] = f.view.metric.describe();
   j["integrator"] = physics::mapMethodName(f.method);
   j["axis_deg"] = {radToDeg(f.view.axis_yaw), radToDeg(f.view.axis_pitch)};

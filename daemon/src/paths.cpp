@@ -44,7 +44,7 @@ bool isWithin(const fs::path& p, const fs::path& root) {
   return true;
 }
 
-Expected<fs::path> confineInput(std::string_view text, const Roots& roots) {
+Expected<fs::path> confineInput(std::string_view text, const Roots& roots, InputKind kind) {
   if (text.empty()) return fail(ErrorCode::kInvalidArgument, "empty path");
   const fs::path p{std::string(text)};
   for (const fs::path& part : p) {
@@ -76,9 +76,12 @@ Expected<fs::path> confineInput(std::string_view text, const Roots& roots) {
                   fmt::format("path '{}' resolves to {} outside its root {} (symlink)", text,
                               resolved.string(), root.string()));
     }
-    if (!fs::is_regular_file(resolved, ec)) {
+    if (kind == InputKind::kFile && !fs::is_regular_file(resolved, ec)) {
       return fail(ErrorCode::kInvalidArgument,
                   fmt::format("path '{}' is not a regular file", text));
+    }
+    if (kind == InputKind::kDirectory && !fs::is_directory(resolved, ec)) {
+      return fail(ErrorCode::kInvalidArgument, fmt::format("path '{}' is not a directory", text));
     }
     return resolved;
   }

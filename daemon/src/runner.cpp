@@ -12,6 +12,7 @@
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/sphere.h"
 #include "relcam/render/movie.h"
+#include "stages.h"
 
 namespace relcam::daemon {
 
@@ -37,12 +38,12 @@ std::string fileDateTime(const std::optional<fs::path>& p) {
 }
 
 render::Metadata frameMetadata(const Job& job, const render::FrameRenderer::Frame& f,
-                               const render::FrameRenderer::FrameReport& rep, int k) {
+                               const render::FrameRenderer::FrameReport& rep, int k,
+                               const std::string& date_time) {
   // The date is the panorama's (when the scene was captured), not the time of rendering: a
   // re-render writes the same bytes.
-  render::Metadata m = {{"DateTime", fileDateTime(job.panorama_path)},
-                        {"job", job.name},
-                        {"frame", fmt::format("{}/{}", k, job.frames)}};
+  render::Metadata m = {
+      {"DateTime", date_time}, {"job", job.name}, {"frame", fmt::format("{}/{}", k, job.frames)}};
   for (auto& kv : render::frameMetadata(f, rep, job.panorama)) m.push_back(std::move(kv));
   return m;
 }
@@ -94,11 +95,13 @@ Expected<render::FrameRenderer*> openRenderer(const Job& job, const std::string&
 /// Renders and writes one frame's outputs (each atomically), counting tables and time.
 class FrameWriter {
  public:
-  FrameWriter(const Job& job, render::FrameRenderer& r, fs::path out)
+  /// `date_time`: the frames' DateTime (EXIF style); empty: the panorama file's mtime.
+  FrameWriter(const Job& job, render::FrameRenderer& r, fs::path out, std::string date_time = {})
       : job_(job),
         renderer_(r),
         out_(std::move(out)),
-        png_{job.outputs.exposure, job.outputs.tone_map} {}
+        png_{job.outputs.exposure, job.outputs.tone_map},
+        date_time_(date_time.empty() ? fileDateTime(job.panorama_path) : std::move(date_time)) {}
 
   Expected<void> write(int k) {
     auto f = job_.frameAt(k);
@@ -117,7 +120,7 @@ class FrameWriter {
       table_ms_ += rep.table.table_ms + rep.table.resample_ms;
       last_table_ = table_key;
     }
-    const auto meta = frameMetadata(job_, *f, rep, k);
+    const auto meta = frameMetadata(job_, *f, rep, k, date_time_);
     for (const char* ext : {"exr", "png"}) {
       if (!(std::string_view(ext) == "exr" ? job_.outputs.exr : job_.outputs.png)) continue;
       if (auto ok = render::writeImage(out_ / frameFileName(k, ext), *img, meta, png_); !ok) {
@@ -139,6 +142,7 @@ class FrameWriter {
   render::FrameRenderer& renderer_;
   fs::path out_;
   render::PngOptions png_;
+  std::string date_time_;
   std::string last_table_;
   double render_ms_ = 0.0, table_ms_ = 0.0;
   int tables_built_ = 0, tables_loaded_ = 0;
@@ -167,11 +171,22 @@ Expected<render::FrameRenderer*> RendererCache::get(const Job& job, const std::s
 }
 
 nlohmann::json RunResult::toJson() const {
-  return {{"completed", completed},         {"frames_done", frames_done},
-          {"resumed_from", resumed_from},   {"tables_built", tables_built},
-          {"tables_loaded", tables_loaded}, {"render_ms", render_ms},
-          {"table_ms", table_ms},           {"movie_ms", movie_ms},
-          {"total_ms", total_ms},           {"outputs", outputs}};
+  nlohmann::json j = {{"completed", completed},         {"frames_done", frames_done},
+                      {"resumed_from", resumed_from},   {"tables_built", tables_built},
+                      {"tables_loaded", tables_loaded}, {"render_ms", render_ms},
+                      {"table_ms", table_ms},           {"movie_ms", movie_ms},
+                      {"total_ms", total_ms},           {"outputs", outputs}};
+  if (!stitch.is_null()) {
+    j["capture"] = {{"shots", shots_total},
+                    {"captured", shots_captured},
+                    {"skipped", shots_skipped},
+                    {"retries", shot_retries},
+                    {"capture_ms", capture_ms}};
+    j["stitch"] = stitch;
+    j["stitch"]["stitched_now"] = stitched_now;
+    j["stitch"]["stitch_ms"] = stitch_ms;
+  }
+  return j;
 }
 
 namespace {
@@ -265,14 +280,21 @@ Expected<RangeResult> renderFrameRange(const Job& job, int begin, int end, const
   return res;
 }
 
-Expected<RunResult> runJob(const Job& job, const RunOptions& o) {
+Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
   const auto t_start = Clock::now();
   RunResult res;
   auto log = [&](std::string_view msg) {
     if (o.log) o.log(msg);
   };
+  // A job whose panorama comes from the rig spends part of its progress in capture and stitch.
+  const bool staged = job_in.stitch.has_value();
+  const double w_capture = staged && job_in.capture ? 0.35 : 0.0, w_stitch = staged ? 0.15 : 0.0;
+  const double w_render = 1.0 - w_capture - w_stitch;
   auto report = [&](std::string stage, int done, double fraction) {
-    if (o.progress) o.progress(Progress{std::move(stage), done, job.frames, fraction});
+    if (o.progress) {
+      o.progress(Progress{std::move(stage), done, job_in.frames,
+                          w_capture + w_stitch + w_render * fraction});
+    }
   };
   std::error_code ec;
   fs::create_directories(o.out_dir, ec);
@@ -281,6 +303,37 @@ Expected<RunResult> runJob(const Job& job, const RunOptions& o) {
                 fmt::format("cannot create {}: {}", o.out_dir.string(), ec.message()), ec.value());
   }
   removeStaleTemporaries(o.out_dir);
+
+  // Capture and stitch: the job as rendered reads the stitched panorama.
+  Job staged_job;
+  std::string date_time;
+  if (staged) {
+    auto st = detail::preparePanorama(job_in, o,
+                                      [&](const std::string& stage, int done, int total, double f) {
+                                        if (!o.progress) return;
+                                        const double base = stage == "capture" ? 0.0 : w_capture;
+                                        const double w = stage == "capture" ? w_capture : w_stitch;
+                                        o.progress(Progress{stage, done, total, base + w * f});
+                                      });
+    if (!st) return std::unexpected(st.error());
+    res.stitch = st->stitch.is_null() ? nlohmann::json::object() : st->stitch;
+    res.shots_total = st->shots_total;
+    res.shots_captured = st->shots_captured;
+    res.shots_skipped = st->shots_skipped;
+    res.shot_retries = st->retries;
+    res.capture_ms = st->capture_ms;
+    res.stitch_ms = st->stitch_ms;
+    res.stitched_now = st->stitched_now;
+    if (!st->completed) {
+      res.total_ms = msSince(t_start);
+      log("stopped before the render (the capture set is kept)");
+      return res;
+    }
+    staged_job = job_in;
+    staged_job.panorama_path = st->path;
+    date_time = st->date_time;
+  }
+  const Job& job = staged ? staged_job : job_in;
 
   // The checkpoint: resume only a run of this very job on this very panorama.
   report("load", 0, 0.0);
@@ -321,7 +374,7 @@ Expected<RunResult> runJob(const Job& job, const RunOptions& o) {
     RendererCache local;
     auto renderer = openRenderer(job, pano_hash, o, local);
     if (!renderer) return std::unexpected(renderer.error());
-    FrameWriter writer(job, **renderer, o.out_dir);
+    FrameWriter writer(job, **renderer, o.out_dir, date_time);
     for (int k = start; k < job.frames; ++k) {
       if (o.should_stop && o.should_stop()) {
         res.frames_done = k;
@@ -357,6 +410,10 @@ Expected<RunResult> runJob(const Job& job, const RunOptions& o) {
     if (job.outputs.exr) res.outputs.push_back(frameFileName(k, "exr"));
   }
   if (job.outputs.movie) res.outputs.push_back("movie.mp4");
+  if (staged) {
+    res.outputs.push_back("panorama.exr");
+    res.outputs.push_back("stitch-report.json");
+  }
   res.completed = true;
   res.total_ms = msSince(t_start);
   report("done", job.frames, 1.0);

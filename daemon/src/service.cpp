@@ -23,6 +23,7 @@
 #include <set>
 
 #include "relcam/common/yaml.h"
+#include "relcam/daemon/journal.h"
 #include "relcam/daemon/runner.h"
 #include "relcam/daemon/spool.h"
 
@@ -53,10 +54,13 @@ class Service {
   int run();
 
  private:
+  /// To the journal with JOB_ID= and STAGE= (the running job's stage) when stderr is the
+  /// journal's stream, else to stderr with a <prio> prefix (journal.h); a job's lines also to
+  /// its log file.
   void log(int prio, const std::string& id, const std::string& msg) {
     std::lock_guard lock(log_mutex_);
-    fmt::print(stderr, "<{}>relcamd: {}{}\n", prio, id.empty() ? "" : id + ": ", msg);
-    std::fflush(stderr);
+    const bool running = !id.empty() && id == current_id_;
+    logger_.write(LogEntry{prio, id, running ? progress_.stage : std::string(), msg});
     if (!id.empty()) {
       std::ofstream f(spool_->logFile(id), std::ios::app);
       f << utcNow() << ' ' << msg << '\n';
@@ -79,6 +83,7 @@ class Service {
   int wd_new_ = -1, wd_cancel_ = -1;
   bool stopping_ = false;
   std::mutex log_mutex_;
+  Logger logger_ = Logger::forStderr();
 
   // The worker process.
   Expected<void> spawnWorker();
@@ -490,7 +495,7 @@ void Service::handleCancels() {
 
 int Service::run() {
   if (auto ok = setup(); !ok) {
-    fmt::print(stderr, "<3>relcamd: {}\n", ok.error().describe());
+    log(3, "", ok.error().describe());
     sd_notifyf(0, "STATUS=failed: %s\nERRNO=%d", ok.error().message.c_str(),
                ok.error().sys_errno ? ok.error().sys_errno : 22);
     return 1;

@@ -24,6 +24,16 @@ Rgba sampleEquirect(const Image& img, const Vec3& direction) {
          wy * ((1 - wx) * at(x0, y1) + wx * at(x1, y1));
 }
 
+Expected<std::function<Eigen::Vector3f(const Eigen::Vector3d&)>> panoramaEnvironment(
+    const std::filesystem::path& path) {
+  auto img = loadImage(path);
+  if (!img) return std::unexpected(img.error());
+  auto shared = std::make_shared<const Image>(std::move(*img));
+  return [shared](const Eigen::Vector3d& d) -> Eigen::Vector3f {
+    return sampleEquirect(*shared, d).head<3>();
+  };
+}
+
 Vec3 cubeFaceDirection(int face, double s, double t) {
   const double sc = 2.0 * s - 1.0, tc = 2.0 * t - 1.0;
   Vec3 r;

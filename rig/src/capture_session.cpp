@@ -61,6 +61,19 @@ Expected<CaptureSummary> CaptureSession::run() {
         if (auto c = camera_.open(); !c) return std::unexpected(c.error());
         report(CaptureProgress::Event::kMoving, shot.index, attempt);
         const auto t0 = clock_.now();
+        if (options_.approach_deg > 0.0) {
+          const MountLimits& lim = mount_.limits();
+          auto from = [a = options_.approach_deg](double t, const AxisRange& r) {
+            if (t - a >= r.min) return t - a;
+            return t + a <= r.max ? t + a : t;
+          };
+          const MountPose pre{from(target.pan_deg, lim.pan), from(target.tilt_deg, lim.tilt),
+                              target.dolly_mm};
+          if (auto p = mount_.moveTo(pre); !p) {
+            summary_.budget.move += clock_.now() - t0;
+            return std::unexpected(p.error());
+          }
+        }
         auto reported = mount_.moveTo(target);
         const auto t1 = clock_.now();
         summary_.budget.move += t1 - t0;

@@ -229,6 +229,11 @@ Expected<RigConfig> parseRigConfig(std::string_view text, std::string file_name)
   if (auto r = checkRange(*mount_node, "timeout_factor", tf, 1.0, 100.0); !r) {
     return std::unexpected(r.error());
   }
+  RELCAM_TRY(approach, mm.optional<double>("approach_deg", 0.0));
+  if (auto r = checkRange(*mount_node, "approach_deg", approach, 0.0, 20.0); !r) {
+    return std::unexpected(r.error());
+  }
+  c.approach_deg = approach;
   c.mount.settle = std::chrono::milliseconds(settle);
   c.mount.poll = std::chrono::milliseconds(poll);
   c.mount.timeout_factor = tf;
@@ -382,6 +387,7 @@ nlohmann::json RigConfig::toJson() const {
   if (mount.dolly) axes["dolly"] = axis(*mount.dolly);
   nlohmann::json m{{"driver", mount_driver},
                    {"settle_ms", mount.settle.count()},
+                   {"approach_deg", approach_deg},
                    {"axes", axes},
                    {"maestro",
                     {{"serial", maestro_serial},

@@ -1,20 +1,51 @@
 #include "relcam/rig/sim_mount.h"
 
+#include <cmath>
+#include <cstring>
+#include <numbers>
+
 namespace relcam::rig {
 
 SimMount::SimMount(Clock& clock, ServoMountConfig config, SimMountOptions options)
     : options_(std::move(options)),
       device_(std::make_unique<FakeMaestro>(clock, options_.model, options_.serial)),
-      mount_(*device_, clock, std::move(config), "sim"),
-      rng_(options_.seed) {}
+      mount_(*device_, clock, std::move(config), "sim") {}
+
+namespace {
+
+std::uint64_t splitmix64(std::uint64_t x) {
+  x += 0x9E3779B97F4A7C15ull;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
+  return x ^ (x >> 31);
+}
+
+/// A standard normal deviate that is a pure function of (seed, axis, pose): the same target
+/// lands on the same true angles in every run, so a capture resumed after a crash photographs
+/// exactly what the uninterrupted one did, while different targets (shots) get independent
+/// errors (Box-Muller on two hashed uniforms).
+double hashedNormal(std::uint64_t seed, int axis, const MountPose& pose) {
+  std::uint64_t h = splitmix64(seed + static_cast<std::uint64_t>(axis));
+  for (double v : {pose.pan_deg, pose.tilt_deg, pose.dolly_mm.value_or(0.0)}) {
+    std::uint64_t bits = 0;
+    std::memcpy(&bits, &v, sizeof bits);
+    h = splitmix64(h ^ bits);
+  }
+  const std::uint64_t h2 = splitmix64(h);
+  const double u1 = (static_cast<double>(h >> 11) + 0.5) * 0x1.0p-53;
+  const double u2 = static_cast<double>(h2 >> 11) * 0x1.0p-53;
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * std::numbers::pi * u2);
+}
+
+}  // namespace
 
 void SimMount::settleTruth(const MountPose& reported) {
   std::scoped_lock lock(mutex_);
-  std::normal_distribution<double> noise(0.0, options_.noise_deg);
   auto axis = [&](int i, double now, double before) {
     if (has_last_ && now != before) dir_[i] = now > before ? 1 : -1;
     double v = now - 0.5 * options_.backlash_deg * dir_[i];
-    if (options_.noise_deg > 0.0) v += noise(rng_);
+    if (options_.noise_deg > 0.0)
+      v += options_.noise_deg * hashedNormal(options_.seed, i, reported);
     return v;
   };
   truth_.pan_deg = axis(0, reported.pan_deg, last_.pan_deg);

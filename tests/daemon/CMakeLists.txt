@@ -27,3 +27,16 @@ set_tests_properties(relcamd.unit PROPERTIES LABELS "daemon")
 
 add_test(NAME relcam.install COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR})
 set_tests_properties(relcam.install PROPERTIES LABELS "daemon")
+
+# relcamd's logging: the JOURNAL_STREAM match, the journal fields and the stderr form
+# (daemon/include/relcam/daemon/journal.h); the read-back from journald skips without one.
+pkg_check_modules(RELCAM_TEST_SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+relcam_add_test(relcam_journal_test LABELS unit
+  SOURCES journal_test.cpp LIBS relcam::daemon_core PkgConfig::RELCAM_TEST_SYSTEMD)
+
+# The optional path unit (config/relcamd.path) beside the service: systemd-analyze verify of
+# both (any message fails) and its Unit= naming the service.
+add_test(NAME relcamd.path
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_unit.sh ${PROJECT_SOURCE_DIR}/config/relcamd.service
+                 ${PROJECT_BINARY_DIR}/relcamd 20 ${PROJECT_SOURCE_DIR}/config/relcamd.path)
+set_tests_properties(relcamd.path PROPERTIES LABELS "daemon")

@@ -9,6 +9,7 @@
 #include <fstream>
 
 #include "bad_jobs.h"
+#include "test_util.h"
 #include "relcam/daemon/paths.h"
 
 namespace fs = std::filesystem;
@@ -82,7 +83,7 @@ TEST_F(JobTest, SymlinkInsideTheRootIsFollowedOneOutsideIsRefused) {
 
 TEST_F(JobTest, ExampleJobsInConfigParse) {
   Roots r;
-  r.inputs = {fs::path(RELCAM_SOURCE_DIR) / "data"};
+  r.inputs = {fs::path(RELCAM_SOURCE_DIR) / "data", fs::path(RELCAM_SOURCE_DIR) / "config"};
   r = *r.resolved();
   int n = 0;
   for (const auto& e : fs::directory_iterator(fs::path(RELCAM_SOURCE_DIR) / "config/jobs")) {
@@ -151,6 +152,109 @@ TEST(Paths, WithinIsComponentWise) {
   EXPECT_FALSE(isWithin("/a/bc", "/a/b"));
   EXPECT_FALSE(isWithin("/a", "/a/b"));
   EXPECT_TRUE(isWithin("/a/b/c", "/a/b/"));
+}
+
+}  // namespace
+
+namespace {
+
+// A job that captures and stitches: the good one parses (the rig read, its plan counted), and
+// every hostile variant of its capture, capture_set and stitch sections gets an error naming
+// file:line:column and the field.
+TEST(CaptureJob, ValidAndHostileCaptureSections) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("relcam-capture-job-test-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "sets/empty");
+  const std::string good = test::writeCaptureJob(dir, "cap", 4);
+  std::ofstream(dir / "garbage.yaml") << "format: something-else\n";
+  std::ofstream(dir / "pano.exr") << "x";
+  fs::create_symlink("/etc/passwd", dir / "escape.yaml");
+  Roots r;
+  r.inputs = {dir, fs::path(RELCAM_SOURCE_DIR) / "data"};
+  r = *r.resolved();
+  auto job = parseJob(good, "cap.yaml", r, JobLimits{});
+  ASSERT_TRUE(job) << job.error().describe();
+  ASSERT_TRUE(job->capture && job->stitch && !job->panorama_path);
+  EXPECT_EQ(job->capture->plan_shots, 48u);
+  EXPECT_EQ(job->stitch->width, 512);
+  EXPECT_EQ(job->capture->rig, fs::canonical(dir / "rig.yaml"));
+
+  auto sub = [&](const std::string& from, const std::string& to) {
+    std::string t = good;
+    const auto at = t.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    if (at != std::string::npos) t.replace(at, from.size(), to);
+    return t;
+  };
+  struct Case {
+    std::string name, text, expect;
+  };
+  const std::vector<Case> cases = {
+      {"rig-traversal", sub("rig: rig.yaml", "rig: ../rig.yaml"), "capture.rig"},
+      {"rig-absolute", sub("rig: rig.yaml", "rig: /etc/passwd"), "capture.rig"},
+      {"rig-symlink-out", sub("rig: rig.yaml", "rig: escape.yaml"), "capture.rig"},
+      {"rig-missing", sub("rig: rig.yaml", "rig: nope.yaml"), "capture.rig"},
+      {"rig-not-a-rig", sub("rig: rig.yaml", "rig: garbage.yaml"), "capture.rig"},
+      {"rig-list", sub("rig: rig.yaml", "rig: [a, b]"), "capture.rig"},
+      {"plan-bogus", sub("plan: full", "plan: everything"), "capture.plan"},
+      {"plan-region-bad", sub("plan: full", "plan: region:0:10:80:95"), "capture.plan"},
+      {"plan-region-text", sub("plan: full", "plan: region:a:b:c:d"), "capture.plan"},
+      {"overlap-nan", sub("overlap: 0.3", "overlap: .nan"), "capture.overlap"},
+      {"overlap-1", sub("overlap: 0.3", "overlap: 1"), "capture.overlap"},
+      {"overlap-too-many-shots", sub("overlap: 0.3", "overlap: 0.9"), "limit"},
+      {"attempts-0", sub("overlap: 0.3", "overlap: 0.3\n  max_attempts: 0"),
+       "capture.max_attempts"},
+      {"attempts-huge", sub("overlap: 0.3", "overlap: 0.3\n  max_attempts: 1e9"),
+       "capture.max_attempts"},
+      {"capture-unknown", sub("overlap: 0.3", "overlap: 0.3\n  exposure: 5"), "exposure"},
+      {"scene-traversal", sub("scene: panoramas/forest.exr", "scene: ../../etc/shadow"),
+       "capture.scene"},
+      {"scene-missing", sub("scene: panoramas/forest.exr", "scene: panoramas/none.exr"),
+       "capture.scene"},
+      {"no-stitch", good.substr(0, good.find("stitch:")) + good.substr(good.find("render:")),
+       "stitch"},
+      {"two-sources", "panorama: pano.exr\n" + good, "capture"},
+      {"set-and-capture", "capture_set: sets/empty\n" + good, "capture_set"},
+      {"calibration-missing", sub("calibration: calibration.yaml", "calibration: none.yaml"),
+       "stitch.calibration"},
+      {"calibration-garbage", sub("calibration: calibration.yaml", "calibration: garbage.yaml"),
+       "stitch.calibration"},
+      {"calibration-escape", sub("calibration: calibration.yaml", "calibration: escape.yaml"),
+       "stitch.calibration"},
+      {"stitch-width-odd", sub("width: 512", "width: 513"), "stitch.width"},
+      {"stitch-width-huge", sub("width: 512", "width: 100000"), "stitch.width"},
+      {"stitch-bands", sub("bands: 4", "bands: 99"), "stitch.bands"},
+      {"stitch-unknown", sub("bands: 4", "bands: 4\n  seams: graphcut"), "seams"},
+  };
+  std::string set_job = good.substr(good.find("stitch:"));
+  const std::vector<Case> set_cases = {
+      {"set-file", "version: 1\ncapture_set: rig.yaml\n" + set_job, "capture_set"},
+      {"set-traversal", "version: 1\ncapture_set: ../sets\n" + set_job, "capture_set"},
+      {"set-missing", "version: 1\ncapture_set: sets/none\n" + set_job, "capture_set"},
+      {"panorama-and-stitch", "version: 1\npanorama: pano.exr\n" + set_job, "stitch"},
+  };
+  JobLimits limits;
+  limits.max_shots = 200;  // the good job's plan has 48
+  int n = 0;
+  for (const auto* list : {&cases, &set_cases}) {
+    for (const Case& c : *list) {
+      const std::string file = (dir / (c.name + ".yaml")).string();
+      auto j = parseJob(c.text, file, r, limits);
+      ASSERT_FALSE(j) << c.name << " was accepted:\n" << c.text;
+      const std::string msg = j.error().describe();
+      EXPECT_NE(msg.find(file + ":"), std::string::npos) << c.name << ": " << msg;
+      EXPECT_NE(msg.find(c.expect), std::string::npos)
+          << c.name << ": '" << c.expect << "' not in: " << msg;
+      ++n;
+    }
+  }
+  EXPECT_EQ(n, 31);
+  // A capture set directory parses.
+  auto ok = parseJob("version: 1\ncapture_set: sets/empty\n" + set_job, "set.yaml", r, JobLimits{});
+  ASSERT_TRUE(ok) << ok.error().describe();
+  EXPECT_EQ(*ok->capture_set, fs::canonical(dir / "sets/empty"));
+  fs::remove_all(dir);
 }
 
 }  // namespace

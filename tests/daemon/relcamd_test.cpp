@@ -525,6 +525,122 @@ TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
   EXPECT_EQ(compared, 2 * kFrames + 1);
 }
 
+// A job that captures its panorama on the simulated rig, stitches it and renders, killed with
+// SIGKILL at 20 seeded points spread over the four stages: each restart resumes the capture at
+// its first missing shot, stitches again if the stitch was cut, and renders from the last
+// frame; every output (images, panorama, frames) equals the uninterrupted run's bytes, and no
+// partial file ever shows under an output name.
+TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentical) {
+  constexpr int kFrames = 8;
+  auto outputsOf = [](const fs::path& out) {
+    std::map<std::string, std::string> files;
+    if (!fs::exists(out)) return files;
+    for (const auto& e : fs::recursive_directory_iterator(out)) {
+      if (!e.is_regular_file()) continue;
+      const std::string rel = fs::relative(e.path(), out).string();
+      const std::string name = e.path().filename().string();
+      // Hidden: checkpoints and temporaries. capture.json records wall-clock shot times and
+      // stitch-report.json the stitch's timings: not part of the byte-identity claim.
+      if (name.front() == '.' || name == "capture.json" || name == "stitch-report.json") continue;
+      files[rel] = slurp(e.path());
+    }
+    return files;
+  };
+  Relcamd ref(dir_ / "ref");
+  const std::string ref_text = relcam::test::writeCaptureJob(dir_ / "ref/in", "lab", kFrames, 256);
+  std::ofstream(dir_ / "ref/in/lab.yaml") << ref_text;
+  const std::string ref_id = ref.submit(dir_ / "ref/in/lab.yaml");
+  ref.start({"--exit-when-idle"});
+  const auto t_ref = Clock::now();
+  ASSERT_EQ(ref.wait(600.0), std::optional<int>(0)) << slurp(ref.log());
+  const double ref_s = secondsSince(t_ref);
+  ASSERT_EQ(ref.status(ref_id).value("status", ""), "done") << slurp(ref.log());
+  const auto reference = outputsOf(ref.state() / "output" / ref_id);
+  std::size_t images = 0;
+  for (const auto& [name, bytes] : reference) images += name.starts_with("capture/shot-") ? 1 : 0;
+  ASSERT_EQ(images, 48u);
+  ASSERT_TRUE(reference.contains("panorama.exr"));
+  ASSERT_TRUE(reference.contains(fmt::format("frame_{:05d}.exr", kFrames - 1)));
+
+  Relcamd d(dir_ / "crash");
+  const std::string text = relcam::test::writeCaptureJob(dir_ / "crash/in", "lab", kFrames, 256);
+  std::ofstream(dir_ / "crash/in/lab.yaml") << text;
+  const std::string id = d.submit(dir_ / "crash/in/lab.yaml");
+  const fs::path out = d.state() / "output" / id;
+  auto shotsOnDisk = [&] {
+    auto j = nlohmann::json::parse(slurp(out / "capture/capture.json"), nullptr, false);
+    return j.is_discarded() ? 0 : int(j.value("shots", nlohmann::json::array()).size());
+  };
+  auto framesOnDisk = [&] {
+    auto j = nlohmann::json::parse(slurp(out / ".checkpoint.json"), nullptr, false);
+    return j.is_discarded() ? 0 : j.value("frames_done", 0);
+  };
+  std::mt19937 rng(20261214);
+  std::uniform_int_distribution<int> more_shots(2, 7), more_frames(0, 1);
+  std::uniform_real_distribution<double> jitter(0.0, 0.015), into_stitch(0.05, 3.0);
+  std::map<std::string, int> stages;
+  int kills = 0;
+  for (int k = 0; k < 20; ++k) {
+    // Kills 0-7 in the capture, 8-11 in the stitch, the rest in tables and frames.
+    d.start({"--exit-when-idle"});
+    const auto t0 = Clock::now();
+    auto stage = [&] { return d.status(id).value("stage", ""); };
+    if (k < 8) {
+      const int target = shotsOnDisk() + more_shots(rng);
+      while (shotsOnDisk() < target && secondsSince(t0) < 120 && !d.wait(0.0)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      }
+      std::this_thread::sleep_for(std::chrono::duration<double>(jitter(rng)));
+    } else if (k < 12) {
+      while (stage() != "stitch" && stage() != "frames" && secondsSince(t0) < 120 && !d.wait(0.0)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      }
+      std::this_thread::sleep_for(std::chrono::duration<double>(into_stitch(rng)));
+    } else {
+      const int target = framesOnDisk() + more_frames(rng);
+      while ((stage() != "frames" || framesOnDisk() < target) && secondsSince(t0) < 120 &&
+             !d.wait(0.0)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      }
+      std::this_thread::sleep_for(std::chrono::duration<double>(jitter(rng)));
+    }
+    if (d.wait(0.0)) continue;  // it finished first
+    d.kill9();
+    ++kills;
+    const std::string at = d.status(id).value("stage", "queued");
+    stages[at]++;
+    std::cerr << fmt::format("[relcamd] kill {}: stage {}, {} shots, {} frames on disk\n", k, at,
+                             shotsOnDisk(), framesOnDisk());
+    // Nothing partial under an output name; what is there is the reference's bytes.
+    for (const auto& [name, bytes] : outputsOf(out)) {
+      ASSERT_TRUE(reference.contains(name)) << "unexpected output " << name << " after kill " << k;
+      ASSERT_TRUE(bytes == reference.at(name)) << name << " differs after kill " << k;
+    }
+    if (fs::exists(out / "capture/capture.json")) {
+      ASSERT_FALSE(
+          nlohmann::json::parse(slurp(out / "capture/capture.json"), nullptr, false).is_discarded())
+          << "capture.json torn after kill " << k;
+    }
+  }
+  std::string seen;
+  for (const auto& [s, n] : stages) seen += fmt::format(" {}:{}", s, n);
+  std::cerr << fmt::format("[relcamd] {} kills (reference run {:.1f} s); stage at kill:{}\n", kills,
+                           ref_s, seen);
+  EXPECT_GE(kills, 18);
+  EXPECT_GE(stages["capture"], 6);
+  EXPECT_GE(stages["stitch"], 2);
+  EXPECT_GE(stages["frames"] + stages["load"], 4);
+  d.start({"--exit-when-idle"});
+  ASSERT_EQ(d.wait(600.0), std::optional<int>(0)) << slurp(d.log());
+  ASSERT_EQ(d.status(id).value("status", ""), "done") << slurp(d.log());
+  const auto got = outputsOf(out);
+  EXPECT_EQ(got.size(), reference.size());
+  for (const auto& [name, bytes] : reference) {
+    ASSERT_TRUE(got.contains(name)) << name;
+    EXPECT_TRUE(got.at(name) == bytes) << name << " differs from the uninterrupted run";
+  }
+}
+
 }  // namespace
 
 namespace {

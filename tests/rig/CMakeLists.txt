@@ -14,7 +14,7 @@ target_compile_definitions(relcam_rig_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_
 # The rig's command-line verbs (daemon/src/cli_rig.cpp), driven in-process.
 relcam_add_test(relcam_cli_rig_test LABELS unit
   SOURCES cli_rig_test.cpp ${PROJECT_SOURCE_DIR}/daemon/src/cli_rig.cpp
-  LIBS relcam::rig CLI11::CLI11 fmt::fmt)
+  LIBS relcam::rig relcam::render CLI11::CLI11 fmt::fmt)
 target_compile_definitions(relcam_cli_rig_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The physically modelled simulator: lens models (common/lens.h), the head's kinematics, the

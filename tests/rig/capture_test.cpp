@@ -1,6 +1,7 @@
 // Simulated camera, capture-set format and CaptureSession on the simulated rig (the real
 // ServoMount + Maestro driver over the fake Maestro), including interrupted and faulty runs.
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cerrno>
@@ -328,6 +329,50 @@ TEST(CaptureSession, InterruptedCaptureResumesWithNothingLost) {
   // Byte-identical to the uninterrupted run (no noise, no backlash: deterministic).
   EXPECT_EQ(final_hashes, hashes(ref_dir));
   EXPECT_TRUE(readCaptureSet(dir)->complete);
+}
+
+// With backlash and pointing noise, a resumed capture photographs what the uninterrupted one
+// did when every shot is approached from the same side (approach_deg) and the noise is a hash of
+// the position: the true pose of a shot no longer depends on the shot before it. Without the
+// one-sided approach, the first shot after the resume settles on the other side of the play.
+TEST(CaptureSession, OneSidedApproachMakesAResumedCaptureByteIdentical) {
+  const auto plan = smallPlan();
+  SimMountOptions mo;
+  mo.backlash_deg = 0.5;
+  mo.noise_deg = 0.05;
+  mo.seed = 7;
+  const auto base = tempDir();
+  auto capture = [&](const fs::path& dir, double approach, std::size_t stop_at) {
+    Rig rig(mo);
+    CaptureOptions o;
+    o.out_dir = dir;
+    o.approach_deg = approach;
+    CaptureSession* sp = nullptr;
+    o.progress = [&](const CaptureProgress& p) {
+      if (stop_at > 0 && p.event == CaptureProgress::Event::kWritten && p.done == stop_at) {
+        sp->requestStop();
+      }
+    };
+    CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+    sp = &s;
+    return s.run().has_value();
+  };
+  for (double approach : {1.0, 0.0}) {
+    const auto ref = base / fmt::format("ref-{}", approach);
+    const auto dir = base / fmt::format("resumed-{}", approach);
+    ASSERT_TRUE(capture(ref, approach, 0));
+    ASSERT_FALSE(capture(dir, approach, 3));  // stopped after 3 shots, parked
+    ASSERT_TRUE(capture(dir, approach, 0));   // a new process resumes
+    const auto a = hashes(ref), b = hashes(dir);
+    ASSERT_EQ(a.size(), plan.shots().size());
+    ASSERT_EQ(b.size(), a.size());
+    if (approach > 0) {
+      EXPECT_EQ(a, b);
+    } else {
+      EXPECT_NE(a[3], b[3]) << "without the one-sided approach the 4th shot's pose depends on "
+                               "where the head came from";
+    }
+  }
 }
 
 TEST(CaptureSession, CorruptImageIsReshotOnResume) {

@@ -81,6 +81,10 @@ struct StitchOptions {
   int max_width = 8192;
   int bands = 5;  ///< multiband levels (0 = feathered seams only)
   int threads = 2;
+  /// Byte-identical results for the same input: the bundle adjustment runs on one thread (Ceres'
+  /// multithreaded Schur elimination sums in scheduling order). The other threaded stages are
+  /// deterministic anyway.
+  bool deterministic = true;
   std::function<void(const std::string&)> progress;
 };
 
@@ -161,9 +165,11 @@ struct StitchResult {
 /// The stitch report (docs/stitch.md): shots, pairs, residuals, coverage, parallax, timings.
 [[nodiscard]] nlohmann::json stitchReport(const StitchResult& r);
 /// The panorama as a float OpenEXR (RGBA, linear), the report in its metadata
-/// ("relcam:stitch_report"), written atomically.
+/// ("relcam:stitch_report"), written atomically. `date_time` ("YYYY:MM:DD HH:MM:SS", when the
+/// scene was captured) is its DateTime; empty: OpenImageIO stamps the time of writing.
 [[nodiscard]] Expected<void> writePanoramaExr(const std::filesystem::path& path,
-                                              const StitchResult& r);
+                                              const StitchResult& r,
+                                              const std::string& date_time = {});
 /// A Hugin project of the stitch: the equirectangular output, every image with its lens (the
 /// Brown-Conrady radial terms refitted to Hugin's a, b, c polynomial) and yaw, pitch, roll,
 /// and the control points.

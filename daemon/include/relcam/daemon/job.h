@@ -29,6 +29,24 @@ struct JobOutputs {
   render::ToneMap tone_map = render::ToneMap::kClamp;
 };
 
+/// The capture stage (docs/jobs.md "Capture and stitch"): the rig shoots the job's panorama.
+struct CaptureStage {
+  std::filesystem::path rig;   ///< rig configuration, resolved inside the input roots
+  std::string plan = "full";   ///< full | render (only what the frames see) | region:Y0:Y1:P0:P1
+  double overlap = 0.25;       ///< of neighbouring frames
+  int max_attempts = 3;        ///< per shot, first try included
+  std::size_t plan_shots = 0;  ///< shots of a full or region plan (known when parsed)
+  /// Simulated camera only: the far environment it photographs (a panorama file).
+  std::optional<std::filesystem::path> scene;
+};
+
+/// The stitch stage: a capture set and the rig's calibration -> the panorama the render reads.
+struct StitchStage {
+  std::filesystem::path calibration;  ///< relcam-calib's file, resolved inside the input roots
+  int width = 0;                      ///< equirectangular width; 0: the lens' resolution
+  int bands = 5;                      ///< multiband levels
+};
+
 struct Job {
   int version = kJobSchemaVersion;
   std::string name;  ///< [A-Za-z0-9._-]{1,64}; the file name's stem by default
@@ -37,7 +55,13 @@ struct Job {
   /// ("grid", "grid:WIDTH", "directions").
   std::string panorama;
   std::optional<std::filesystem::path> panorama_path;  ///< resolved, when a file
-  render::FrameRenderer::Frame frame;                  ///< before keyframes apply
+  /// Or the panorama comes from the rig: captured now (`capture`) or an existing capture set
+  /// (`capture_set`, a directory in the input roots), then stitched (`stitch`, required with
+  /// either). The runner writes it to OUT/panorama.exr and renders from there.
+  std::optional<CaptureStage> capture;
+  std::optional<std::filesystem::path> capture_set;
+  std::optional<StitchStage> stitch;
+  render::FrameRenderer::Frame frame;  ///< before keyframes apply
   render::Keyframes keyframes;
   int frames = 1;
   double fps = 30.0;

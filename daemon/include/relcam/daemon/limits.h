@@ -18,6 +18,8 @@ struct JobLimits {
   int max_keys = 1000;  ///< keyframes per track
   double min_budget_px = 0.001;
   std::uintmax_t max_panorama_bytes = std::uintmax_t(2) << 30;
+  int max_shots = 5000;          ///< shots of a capture plan
+  int max_stitch_width = 16384;  ///< width of a stitched panorama
 };
 
 [[nodiscard]] nlohmann::json limitsToJson(const JobLimits& l);

@@ -26,8 +26,12 @@ struct Roots {
 /// Whether `p` equals `root` or lies below it, component by component (both lexically normal).
 [[nodiscard]] bool isWithin(const std::filesystem::path& p, const std::filesystem::path& root);
 
-/// An existing regular file named by a job, resolved inside one of the input roots.
+enum class InputKind { kFile, kDirectory };
+
+/// An existing regular file (or directory) named by a job, resolved inside one of the input
+/// roots.
 [[nodiscard]] Expected<std::filesystem::path> confineInput(std::string_view text,
-                                                           const Roots& roots);
+                                                           const Roots& roots,
+                                                           InputKind kind = InputKind::kFile);
 
 }  // namespace relcam::daemon

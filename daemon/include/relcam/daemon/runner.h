@@ -64,9 +64,16 @@ struct RunResult {
   int tables_built = 0, tables_loaded = 0;
   double render_ms = 0.0, table_ms = 0.0, movie_ms = 0.0, total_ms = 0.0;
   std::vector<std::string> outputs;  ///< file names relative to out_dir
+  // Capture and stitch (a job whose panorama comes from the rig; stitch is null otherwise).
+  int shots_total = 0, shots_captured = 0, shots_skipped = 0, shot_retries = 0;
+  double capture_ms = 0.0, stitch_ms = 0.0;
+  bool stitched_now = false;
+  nlohmann::json stitch;
   [[nodiscard]] nlohmann::json toJson() const;
 };
 
+/// Stages: capture (into OUT/capture/, resumed shot by shot) and stitch (OUT/panorama.exr)
+/// when the job's panorama comes from the rig, then frames and movie.
 [[nodiscard]] Expected<RunResult> runJob(const Job& job, const RunOptions& options);
 
 /// Frames [begin, end) of a job, for one task of a job split across machines (relcam

@@ -15,8 +15,9 @@
 //             the job stays in cur/ to resume at the next start, exit 0
 //   cancel:   `relcam cancel` drops spool/cancel/ID: a queued job fails at once as cancelled,
 //             a running one after its current frame
-// Logs go to stderr with sd-daemon priority prefixes (<3> error, <4> warning, <6> info), and
-// each job's lines also to logs/ID.log.
+// Logs go to stderr with sd-daemon priority prefixes (<3> error, <4> warning, <6> info), or,
+// when stderr is the journal's stream, to the journal with JOB_ID= and STAGE= fields
+// (journal.h); each job's lines also to logs/ID.log.
 
 #include <filesystem>
 #include <iosfwd>

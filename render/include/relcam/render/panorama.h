@@ -3,7 +3,9 @@
 // the six faces of an OpenGL cube map, and procedural test panoramas.
 
 #include <array>
+#include <filesystem>
 #include <functional>
+#include <memory>
 
 #include "relcam/common/sphere.h"
 #include "relcam/render/image.h"
@@ -14,6 +16,11 @@ using Rgba = Eigen::Vector4f;
 
 /// Bilinear sample of an equirectangular image at a world direction (u wraps, v clamps).
 [[nodiscard]] Rgba sampleEquirect(const Image& equirect, const Vec3& direction);
+
+/// A panorama file (any format loadImage reads) as linear RGB of the world direction, bilinear:
+/// the far environment a simulated camera photographs (rig::Environment has this signature).
+[[nodiscard]] Expected<std::function<Eigen::Vector3f(const Eigen::Vector3d&)>> panoramaEnvironment(
+    const std::filesystem::path& path);
 
 /// Cube-map faces in OpenGL order (+X, -X, +Y, -Y, +Z, -Z) and orientation (row 0 = t = 0),
 /// indexed by world directions: sampling the cube map with direction d returns the panorama

@@ -61,6 +61,11 @@ struct CaptureOptions {
   int max_attempts = 3;  ///< per shot, first try included
   Clock::Duration retry_delay = std::chrono::seconds(1);
   bool park_when_done = true;
+  /// > 0: every shot is approached from the same side, through a pre-position this many degrees
+  /// below the target on pan and tilt (above it where below would leave the soft limits), so
+  /// gear backlash always settles the same way: the pose of a shot no longer depends on the
+  /// shot before it (nor on where a resumed capture started). Rig config mount.approach_deg.
+  double approach_deg = 0.0;
   std::function<void(const CaptureProgress&)> progress;
   /// Rig as configured (capture.json "rig").
   nlohmann::json rig_json = nlohmann::json::object();

@@ -31,6 +31,8 @@ struct RigConfig {
   bool maestro_model_set = false;
   ServoMountConfig mount;
   SimMountOptions sim_mount;
+  /// mount.approach_deg: one-sided approach of every shot (CaptureOptions::approach_deg).
+  double approach_deg = 0.0;
 
   std::string camera_driver;                  ///< "sim" | "v4l2"
   std::string camera_device;                  ///< v4l2: stable path (/dev/v4l/by-id/...)

@@ -1,14 +1,14 @@
 #pragma once
 // The simulated head: the real ServoMount and Maestro driver over a FakeMaestro, plus what a
 // real head adds beyond the controller's commanded pulse: gear backlash (the shaft lags by half
-// the backlash behind the direction it last moved in) and angle noise (a seeded Gaussian per
-// move). truePose() is the ground truth a simulated camera looks along; moveTo() returns what
-// the controller reports, as on real hardware.
+// the backlash behind the direction it last moved in) and angle noise (a Gaussian that is a
+// seeded hash of the reported pose, so a target always lands on the same true angles).
+// truePose() is the ground truth a simulated camera looks along; moveTo() returns what the
+// controller reports, as on real hardware.
 
 #include <cstdint>
 #include <memory>
 #include <mutex>
-#include <random>
 
 #include "relcam/rig/fake_maestro.h"
 #include "relcam/rig/servo_mount.h"
@@ -19,7 +19,7 @@ struct SimMountOptions {
   maestro::Model model = maestro::Model::kMicro6;
   std::string serial = "SIM00001";
   double backlash_deg = 0.0;  ///< total play per axis (dolly: mm)
-  double noise_deg = 0.0;     ///< standard deviation per move (dolly: mm)
+  double noise_deg = 0.0;     ///< standard deviation (dolly: mm), hashed from the position
   std::uint64_t seed = 1;
 };
 
@@ -48,7 +48,6 @@ class SimMount final : public Mount {
   SimMountOptions options_;
   std::unique_ptr<FakeMaestro> device_;
   ServoMount mount_;
-  std::mt19937_64 rng_;
   mutable std::mutex mutex_;
   MountPose truth_;
   MountPose last_;

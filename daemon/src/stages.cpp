@@ -1,0 +1,277 @@
+#include "stages.h"
+
+#include <fmt/format.h>
+#include <xxhash.h>
+
+#include <atomic>
+#include <cerrno>
+#include <chrono>
+#include <memory>
+#include <thread>
+
+#include "relcam/calib/calibration_file.h"
+#include "relcam/calib/stitch.h"
+#include "relcam/common/atomic_file.h"
+#include "relcam/render/panorama.h"
+#include "relcam/render/visibility.h"
+#include "relcam/rig/capture_session.h"
+#include "relcam/rig/capture_set.h"
+#include "relcam/rig/rig_config.h"
+
+namespace relcam::daemon::detail {
+
+namespace fs = std::filesystem;
+using SteadyClock = std::chrono::steady_clock;
+
+namespace {
+
+double msSince(SteadyClock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(SteadyClock::now() - t0).count();
+}
+
+/// "2027-01-15T08:00:00.000Z" -> "2027:01:15 08:00:00" (OpenEXR's DateTime, EXIF style).
+std::string exifDateTime(const std::string& iso) {
+  if (iso.size() < 19) return {};
+  std::string d = iso.substr(0, 19);
+  d[4] = d[7] = ':';
+  d[10] = ' ';
+  return d;
+}
+
+/// The capture plan for the job: full sphere, a region, or only what the job's frames see.
+Expected<rig::CapturePlan> jobPlan(const Job& job, const rig::CameraInfo& cam) {
+  const CaptureStage& c = *job.capture;
+  rig::PlanRequest rq;
+  rq.hfov_deg = cam.hfov_deg;
+  rq.vfov_deg =
+      cam.vfov_deg > 0 ? cam.vfov_deg : rig::verticalFov(cam.hfov_deg, cam.width, cam.height);
+  rq.overlap = c.overlap;
+  if (c.plan.starts_with("region:")) {
+    auto g = rig::parseRegion(std::string_view(c.plan).substr(7));
+    if (!g) return std::unexpected(g.error());
+    rq.region = *g;
+  } else if (c.plan == "render") {
+    std::vector<render::FrameRenderer::Frame> frames;
+    for (int k = 0; k < job.frames; ++k) {
+      auto f = job.frameAt(k);
+      if (!f) return std::unexpected(f.error());
+      frames.push_back(std::move(*f));
+    }
+    auto vis = render::computeVisibility(frames);
+    if (!vis) return std::unexpected(vis.error());
+    rq.mask = vis->mask;
+  }
+  return rig::CapturePlan::make(rq);
+}
+
+/// Captures OUT/capture/ (resuming the set there). Sets `stopped` when should_stop ended it.
+Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& dir,
+                          const StageReport& report, PanoramaStages& st, bool& stopped) {
+  const CaptureStage& c = *job.capture;
+  auto cfg = rig::loadRigConfig(c.rig);
+  if (!cfg) return std::unexpected(cfg.error());
+  rig::Environment environment;
+  if (c.scene) {
+    auto env = render::panoramaEnvironment(*c.scene);
+    if (!env) return std::unexpected(env.error());
+    environment = std::move(*env);
+  }
+  // The simulated rig runs on virtual time from ManualClock's fixed epoch, so a simulated job
+  // writes the same bytes on every run (the frames' DateTime is the capture's start); a real rig
+  // runs on the system clock.
+  std::unique_ptr<rig::Clock> clock;
+  if (cfg->mount_driver == "sim") {
+    clock = std::make_unique<rig::ManualClock>();
+  } else {
+    clock = std::make_unique<rig::SystemClock>();
+  }
+  auto r = rig::makeRig(*cfg, *clock, environment);
+  if (!r) return std::unexpected(r.error());
+  auto plan = jobPlan(job, r->camera->info());
+  if (!plan) return std::unexpected(plan.error());
+  rig::CaptureOptions co;
+  co.out_dir = dir;
+  co.resume = true;
+  co.max_attempts = c.max_attempts;
+  co.approach_deg = cfg->approach_deg;
+  co.rig_json = cfg->toJson();
+  if (c.scene) co.rig_json["scene_panorama"] = c.scene->string();
+  co.truth = r->truth();
+  std::atomic<bool> stop_requested{false};
+  rig::CaptureSession* session = nullptr;
+  co.progress = [&](const rig::CaptureProgress& p) {
+    using E = rig::CaptureProgress::Event;
+    if (p.event == E::kWritten || p.event == E::kSkipped) {
+      report("capture", int(p.done), int(p.total), p.total ? double(p.done) / double(p.total) : 1);
+    } else if (p.event == E::kRetry && o.log) {
+      o.log(fmt::format("capture: retrying shot {} (attempt {} failed): {}", p.shot, p.attempt,
+                        p.message));
+    } else if (p.event == E::kParked && !p.message.empty() && o.log) {
+      o.log(fmt::format("capture: parking failed: {}", p.message));
+    }
+    if (o.should_stop && o.should_stop() && !stop_requested.exchange(true) && session) {
+      session->requestStop();
+    }
+  };
+  rig::CaptureSession s(*r->mount, *r->camera, *clock, *plan, co);
+  session = &s;
+  const auto t0 = SteadyClock::now();
+  auto sum = s.run();
+  st.capture_ms += msSince(t0);
+  const auto& got = s.summary();
+  st.shots_total = int(got.total);
+  st.shots_captured = int(got.captured);
+  st.shots_skipped = int(got.skipped);
+  st.retries = int(got.retries);
+  if (!sum) {
+    if (stop_requested.load()) {
+      stopped = true;
+      if (o.log)
+        o.log(fmt::format("capture stopped after {} of {} shots (the set is kept)",
+                          got.captured + got.skipped, got.total));
+      return {};
+    }
+    Error e = sum.error();
+    e.message = fmt::format(
+        "capture: {} (the capture set in {} keeps every shot taken; the rig "
+        "is parked)",
+        e.message, dir.string());
+    return std::unexpected(std::move(e));
+  }
+  if (auto g = r->writeGroundTruth(dir); !g) return std::unexpected(g.error());
+  if (o.log) {
+    o.log(fmt::format("capture: {} shots ({} now, {} already there, {} retries)", got.total,
+                      got.captured, got.skipped, got.retries));
+  }
+  return {};
+}
+
+/// An existing capture set named by a job is untrusted: its files must be regular files inside
+/// it (a symlink could lead the stitcher out of the input roots).
+Expected<void> checkCaptureSetFiles(const fs::path& dir, const rig::CaptureSet& set) {
+  std::error_code ec;
+  auto check = [&](const std::string& name) -> Expected<void> {
+    const fs::path p = dir / name;
+    const auto s = fs::symlink_status(p, ec);
+    if (ec || !fs::is_regular_file(s)) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("capture set {}: {} is not a regular file (symlinks are refused)",
+                              dir.string(), name));
+    }
+    return {};
+  };
+  if (auto ok = check(rig::kCaptureJson); !ok) return ok;
+  for (const auto& shot : set.shots) {
+    if (shot.file.find('/') != std::string::npos || shot.file.starts_with(".")) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("capture set {}: shot file '{}' is not a plain name", dir.string(),
+                              shot.file));
+    }
+    if (auto ok = check(shot.file); !ok) return ok;
+  }
+  return {};
+}
+
+/// What a stitch depends on: the images (their SHA-256), the calibration and the options.
+Expected<std::string> stitchKey(const Job& job, const rig::CaptureSet& set) {
+  auto cal = fileHash(job.stitch->calibration);
+  if (!cal) return std::unexpected(cal.error());
+  std::string s = fmt::format("stitch/1|{}|{}|{}", *cal, job.stitch->width, job.stitch->bands);
+  for (const auto& shot : set.shots) s += fmt::format("|{}:{}", shot.index, shot.sha256);
+  return fmt::format("{:016x}", XXH3_64bits(s.data(), s.size()));
+}
+
+nlohmann::json stitchSummary(const calib::StitchResult& r) {
+  std::size_t by_features = 0;
+  for (const auto& s : r.shots) by_features += s.from_features ? 1 : 0;
+  return {{"shots", r.shots.size()},
+          {"shots_placed_by_features", by_features},
+          {"coverage_percent", 100.0 * r.coverage},
+          {"residual_rms_px", r.rms_px},
+          {"width", r.panorama.width},
+          {"height", r.panorama.height},
+          {"diagnostics", r.diagnostics}};
+}
+
+}  // namespace
+
+Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
+                                         const StageReport& report) {
+  PanoramaStages st;
+  st.path = o.out_dir / "panorama.exr";
+  fs::path dir;
+  if (job.capture) {
+    dir = o.out_dir / "capture";
+    bool stopped = false;
+    if (auto ok = runCapture(job, o, dir, report, st, stopped); !ok) {
+      return std::unexpected(ok.error());
+    }
+    if (stopped) return st;
+  } else {
+    dir = *job.capture_set;
+  }
+  auto set = rig::readCaptureSet(dir, /*verify_images=*/true);
+  if (!set) return std::unexpected(set.error());
+  if (!job.capture) {
+    if (auto ok = checkCaptureSetFiles(dir, *set); !ok) return std::unexpected(ok.error());
+  }
+  st.date_time = exifDateTime(set->created);
+  if (st.shots_total == 0) st.shots_total = int(set->shots.size());
+
+  auto key = stitchKey(job, *set);
+  if (!key) return std::unexpected(key.error());
+  const fs::path state = o.out_dir / ".stitch.json";
+  std::error_code ec;
+  if (auto text = readFile(state, 1u << 20); text && fs::exists(st.path, ec)) {
+    auto j = nlohmann::json::parse(*text, nullptr, false);
+    if (!j.is_discarded() && j.value("key", "") == *key) {
+      st.stitch = j.value("summary", nlohmann::json::object());
+      st.completed = true;
+      report("stitch", 1, 1, 1.0);
+      return st;
+    }
+  }
+  if (o.should_stop && o.should_stop()) return st;
+  report("stitch", 0, 1, 0.0);
+  auto cal = calib::readCalibration(job.stitch->calibration);
+  if (!cal) return std::unexpected(cal.error());
+  calib::StitchOptions so;
+  so.width = job.stitch->width;
+  so.bands = job.stitch->bands;
+  so.threads = o.threads > 0 ? o.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  so.deterministic = true;
+  so.progress = [&](const std::string& m) {
+    if (o.log) o.log(m);
+  };
+  const auto t0 = SteadyClock::now();
+  auto r = calib::stitchCapture(dir, *cal, so);
+  if (!r) {
+    Error e = r.error();
+    e.message = fmt::format("stitch: {}", e.message);
+    return std::unexpected(std::move(e));
+  }
+  for (const auto& d : r->diagnostics) {
+    if (o.log) o.log(fmt::format("stitch: warning: {}", d));
+  }
+  // The report with its timings beside the panorama; the panorama's own metadata without them,
+  // so that the same capture stitches to the same bytes.
+  if (auto ok =
+          writeFileAtomic(o.out_dir / "stitch-report.json", calib::stitchReport(*r).dump(2) + "\n");
+      !ok) {
+    return std::unexpected(ok.error());
+  }
+  r->timings = {};
+  if (auto ok = calib::writePanoramaExr(st.path, *r, st.date_time); !ok) {
+    return std::unexpected(ok.error());
+  }
+  st.stitch_ms = msSince(t0);
+  st.stitch = stitchSummary(*r);
+  st.stitched_now = true;
+  const nlohmann::json j = {{"schema", 1}, {"key", *key}, {"summary", st.stitch}};
+  if (auto ok = writeFileAtomic(state, j.dump() + "\n"); !ok) return std::unexpected(ok.error());
+  st.completed = true;
+  report("stitch", 1, 1, 1.0);
+  return st;
+}
+
+}  // namespace relcam::daemon::detail

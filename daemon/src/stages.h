@@ -1,0 +1,36 @@
+#pragma once
+// The stages before the render, for a job whose panorama comes from the rig (docs/jobs.md
+// "Capture and stitch"): capture into OUT/capture/ (a capture set, written shot by shot, which
+// is its own checkpoint), then stitch into OUT/panorama.exr (with OUT/stitch-report.json and
+// OUT/.stitch.json, the key of what it was stitched from). A run that finds a stage's output
+// of the same inputs skips it; a capture resumes at its first missing shot.
+
+#include <filesystem>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "relcam/common/error.h"
+#include "relcam/daemon/job.h"
+#include "relcam/daemon/runner.h"
+
+namespace relcam::daemon::detail {
+
+struct PanoramaStages {
+  bool completed = false;      ///< false: stopped during the capture (resumable)
+  std::filesystem::path path;  ///< OUT/panorama.exr
+  /// "YYYY:MM:DD HH:MM:SS" (EXIF style), when the capture started: the frames' DateTime.
+  std::string date_time;
+  int shots_total = 0, shots_captured = 0, shots_skipped = 0, retries = 0;
+  bool stitched_now = false;
+  double capture_ms = 0.0, stitch_ms = 0.0;
+  nlohmann::json stitch;  ///< the stitch's summary (coverage, residuals, shots, diagnostics)
+};
+
+/// `report(stage, done, total, fraction_of_the_stage)`.
+using StageReport = std::function<void(const std::string&, int, int, double)>;
+
+[[nodiscard]] Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
+                                                       const StageReport& report);
+
+}  // namespace relcam::daemon::detail
