@@ -28,6 +28,7 @@ Hugin runs, each timed step by step (wall and CPU of the child processes):
 
 usage: stitch_bench.py BUILD_DIR [--fast] [--runs N] [--hugin-runs-full N] [--captures small,...]
                        [--variants hugin,...] [--out DIR] [--work DIR] [--no-hugin]
+                       [--report-only]
   --fast: the 320 x 240 capture only, one run, relcam and the `hugin` run (relcam alone when
   Hugin is absent).
   Writes DIR/STITCH.md and DIR/stitch.json. A STITCH.md already in DIR keeps everything after
@@ -135,7 +136,7 @@ def link_lens(src, dst):
     Path(dst).write_text("\n".join(lines) + "\n")
 
 
-def hugin_run(variant, cap, cdir, rundir, bench_bin, reorient):
+def hugin_run(variant, cap, cdir, rundir, bench_bin):
     """One Hugin run of `variant` on the capture in cdir; returns the steps and the evaluation."""
     rundir.mkdir(parents=True, exist_ok=True)
     log = rundir / "hugin.log"
@@ -221,38 +222,61 @@ def hugin_run(variant, cap, cdir, rundir, bench_bin, reorient):
         cmd = [str(bench_bin), "evaluate", str(cdir), "--pto", str(pto)]
         if (rundir / "pano.tif").exists():
             cmd += ["--pano", str(rundir / "pano.tif")]
-        if reorient and rec["ok"]:
-            cmd += ["--aligned-pto", str(rundir / "reoriented.pto")]
         p = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
         if p.returncode == 0:
             rec["evaluation"] = json.loads(p.stdout)
             rec["evaluated_pto"] = pto.name
-    if reorient and rec["ok"] and (rundir / "reoriented.pto").exists():
-        # The panorama turned into the truth's gauge (not timed): its PSNR is the image quality
-        # a user gets after orienting it, whatever the gauge's drift.
-        for p in rundir.glob("remap*.tif"):
-            p.unlink()
-        more = [run_step("pano_modify", ["pano_modify", "--projection=2", "--fov=360x180",
-                                         f"--canvas={w[0]}x{w[1]}", "--ldr-file=TIF",
-                                         "--ldr-compression=NONE", "-o", "final-reoriented.pto",
-                                         "reoriented.pto"], rundir, log)]
-        more.append(run_step("nona", ["nona", "-m", "TIFF_m", "-o", "remap",
-                                      "final-reoriented.pto"], rundir, log))
-        remaps = sorted(str(p.name) for p in rundir.glob("remap*.tif"))
-        more.append(run_step("enblend", ["enblend", "--wrap=horizontal", f"-f{w[0]}x{w[1]}",
-                                         "-o", "pano-reoriented.tif", "--"] + remaps, rundir,
-                             log))
-        if all(m["rc"] == 0 for m in more):
-            p = subprocess.run([str(bench_bin), "evaluate", str(cdir), "--pto",
-                                str(rundir / "reoriented.pto"), "--pano",
-                                str(rundir / "pano-reoriented.tif")], stdout=subprocess.PIPE,
-                               text=True)
-            if p.returncode == 0:
-                rec["reoriented"] = json.loads(p.stdout)
+    if variant in HUGIN_RUNS:
+        reorient(rec, cdir, rundir, bench_bin)
     # The remapped layers are large (48 x 4096 x 2048 at full size): drop them.
     for p in rundir.glob("remap*.tif"):
         p.unlink()
     return rec
+
+
+def reorient(rec, cdir, rundir, bench_bin):
+    """The run's panorama turned into the truth's gauge (not timed): relcam_stitch_bench
+    evaluate --aligned-pto turns every image by the inverse of the common rotation, then
+    pano_modify, nona, enblend as in the run. Its PSNR is the image quality a user gets after
+    orienting the panorama, whatever the gauge's drift."""
+    if not rec["ok"] or not (rundir / "opt.pto").exists():
+        return
+    w = json.loads((cdir / "relcam.json").read_text())["panorama_size"]
+    log = rundir / "hugin.log"
+    p = subprocess.run([str(bench_bin), "evaluate", str(cdir), "--pto", str(rundir / "opt.pto"),
+                        "--aligned-pto", str(rundir / "reoriented.pto")],
+                       stdout=subprocess.DEVNULL)
+    if p.returncode != 0:
+        return
+    more = [run_step("pano_modify", ["pano_modify", "--projection=2", "--fov=360x180",
+                                     f"--canvas={w[0]}x{w[1]}", "--ldr-file=TIF",
+                                     "--ldr-compression=NONE", "-o", "final-reoriented.pto",
+                                     "reoriented.pto"], rundir, log),
+            run_step("nona", ["nona", "-m", "TIFF_m", "-o", "reoriented",
+                              "final-reoriented.pto"], rundir, log)]
+    remaps = sorted(str(p.name) for p in rundir.glob("reoriented[0-9]*.tif"))
+    more.append(run_step("enblend", ["enblend", "--wrap=horizontal", f"-f{w[0]}x{w[1]}", "-o",
+                                     "pano-reoriented.tif", "--"] + remaps, rundir, log))
+    for f in rundir.glob("reoriented[0-9]*.tif"):
+        f.unlink()
+    if all(m["rc"] == 0 for m in more):
+        p = subprocess.run([str(bench_bin), "evaluate", str(cdir), "--pto",
+                            str(rundir / "reoriented.pto"), "--pano",
+                            str(rundir / "pano-reoriented.tif")], stdout=subprocess.PIPE,
+                           text=True)
+        if p.returncode == 0:
+            rec["reoriented"] = json.loads(p.stdout)
+
+
+def median_run(runs):
+    """The run whose aligned mean rotation error is the median (the lower middle of an even
+    count); the first run when none was evaluated."""
+    scored = [(r["evaluation"]["rotation"]["aligned_mean_deg"], k) for k, r in enumerate(runs)
+              if "rotation" in r.get("evaluation", {})]
+    if not scored:
+        return 0
+    scored.sort()
+    return scored[(len(scored) - 1) // 2][1]
 
 
 def fmt_rot(r, key_mean, key_max):
@@ -304,7 +328,8 @@ def rows_for(cap, result):
                  fmt_rot(pr, "aligned_mean_deg", "aligned_max_deg"), f"{pr['common_deg']:.4f}",
                  "", "", "", ""])
     for variant, runs in result.get("hugin", {}).items():
-        first = runs[0]
+        k = median_run(runs)
+        first = runs[k]
         ev = first.get("evaluation", {})
         walls = [r["wall_s"] for r in runs if r["ok"]]
         cpus = [r["cpu_s"] for r in runs if r["ok"]]
@@ -316,6 +341,8 @@ def rows_for(cap, result):
                 "relcam-pto": "the same from relcam.pto as written (its lens)"}[variant]
         if not first["ok"]:
             name += f" — failed at {first['failed']}"
+        if len(runs) > 1:
+            name += f" [run {k + 1} of {len(runs)}]"
         rot = ev.get("rotation")
         pan = ev.get("panorama")
         reo = first.get("reoriented", {}).get("panorama")
@@ -337,7 +364,7 @@ def step_table(results):
            "|---|---|---|---:|---:|"]
     for cap, res in results.items():
         for variant, runs in res.get("hugin", {}).items():
-            for s in runs[0]["steps"]:
+            for s in runs[median_run(runs)]["steps"]:
                 out.append(f"| {cap} | {variant} | {s['step']} | {s['wall_s']:.2f} | "
                            f"{s['cpu_s']:.2f} |")
         t = res["relcam"]["runs"][0]["timings_s"]
@@ -350,7 +377,7 @@ def hugin_details(results):
     out = []
     for cap, res in results.items():
         for variant, runs in res.get("hugin", {}).items():
-            r = runs[0]
+            r = runs[median_run(runs)]
             ev = r.get("evaluation", {})
             bits = []
             if "control_points" in r:
@@ -372,6 +399,9 @@ def hugin_details(results):
             psnrs = [x for x in psnrs if x is not None]
             if len(psnrs) > 1:
                 bits.append("PSNR over runs " + ", ".join(f"{x:.2f}" for x in psnrs))
+            cp = [x["control_points"] for x in runs if "control_points" in x]
+            if len(cp) > 1:
+                bits.append("control points after cpclean over runs " + ", ".join(map(str, cp)))
             out.append(f"- {cap}, {variant}: " + "; ".join(bits))
     return "\n".join(out)
 
@@ -401,9 +431,10 @@ Machine: {meta['machine']} (a shared VM: another build ran at times, load averag
 CPU time, summed over threads and child processes, is the steadier figure). Tools:
 {', '.join(f'{k}: {v}' for k, v in meta['tools'].items()) or 'Hugin not run'}.
 Wall times are the median of the runs (the count is in the wall column: {meta['runs']} per tool
-and capture, Hugin {meta['hugin_runs_full']} on the 1280 x 720 captures; relcam.pto as written
-once); the accuracy columns are from the first run (relcam
-is deterministic; Hugin's spread over runs is listed below).
+and capture, Hugin {meta.get('hugin_runs_full', 1)} on the 1280 x 720 captures; relcam.pto as written
+once). relcam is deterministic; Hugin is not (cpfind's and cpclean's random samples): its
+accuracy columns are from the run with the median aligned mean error (named in the row), the
+spread over runs is listed below.
 
 ## Captures
 
@@ -435,11 +466,11 @@ off the commanded ones; 25 % overlap. relcam is given the true model as its cali
 
 {notes}
 
-Hugin, first run:
+Hugin, the run in the table:
 
 {hugin_details(results) or '- Hugin not run'}
 
-Per step (first run):
+Per step (the run in the table; relcam's first run):
 
 {step_table(results)}
 
@@ -515,6 +546,9 @@ def main():
                     help="keep the captures and Hugin's runs here (default: a temporary "
                     "directory, removed at the end)")
     ap.add_argument("--no-hugin", action="store_true")
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite OUT/STITCH.md from OUT/stitch.json (re-orienting the table's "
+                    "Hugin runs where that was not done, when their work directory is kept)")
     a = ap.parse_args()
     captures = ["small"] if a.fast else a.captures.split(",")
     runs = 1 if a.fast else a.runs
@@ -524,6 +558,18 @@ def main():
     bench_bin = Path(a.build) / "bench" / "relcam_stitch_bench"
     if not bench_bin.exists():
         sys.exit(f"{bench_bin}: not built (cmake --build {a.build} --target relcam_stitch_bench)")
+    if a.report_only:
+        saved = json.loads((Path(a.out) / "stitch.json").read_text())
+        meta, results = saved["meta"], saved["results"]
+        for cap, res in results.items():
+            for variant, runs in res.get("hugin", {}).items():
+                k = median_run(runs)
+                rundir = Path(meta["work"]) / cap / f"{variant}-{k + 1}"
+                if variant in HUGIN_RUNS and "reoriented" not in runs[k] and rundir.exists():
+                    print(f"== {cap}: {variant}, run {k + 1}: re-orienting", file=sys.stderr)
+                    reorient(runs[k], Path(meta["work"]) / cap, rundir, bench_bin)
+        write_report(a.out, results, meta)
+        return
     missing = [t for t in HUGIN_TOOLS if shutil.which(t) is None]
     use_hugin = not a.no_hugin and not missing
     if missing and not a.no_hugin:
@@ -557,8 +603,7 @@ def main():
             n = (min(runs, a.hugin_runs_full) if cap.startswith("full") else runs)
             for k in range(1 if variant == "relcam-pto" else n):
                 print(f"== {cap}: {variant}, run {k + 1}", file=sys.stderr, flush=True)
-                rec = hugin_run(variant, cap, cdir, cdir / f"{variant}-{k + 1}", bench_bin,
-                                reorient=k == 0 and variant in HUGIN_RUNS)
+                rec = hugin_run(variant, cap, cdir, cdir / f"{variant}-{k + 1}", bench_bin)
                 ev = rec.get("evaluation", {})
                 rot, pan = ev.get("rotation", {}), ev.get("panorama", {})
                 print(f"   {'ok' if rec['ok'] else 'failed at ' + rec['failed']}: "

@@ -531,7 +531,7 @@ TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
 // frame; every output (images, panorama, frames) equals the uninterrupted run's bytes, and no
 // partial file ever shows under an output name.
 TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentical) {
-  constexpr int kFrames = 8;
+  constexpr int kFrames = 30;
   auto outputsOf = [](const fs::path& out) {
     std::map<std::string, std::string> files;
     if (!fs::exists(out)) return files;
@@ -576,7 +576,7 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
     return j.is_discarded() ? 0 : j.value("frames_done", 0);
   };
   std::mt19937 rng(20261214);
-  std::uniform_int_distribution<int> more_shots(2, 7), more_frames(0, 1);
+  std::uniform_int_distribution<int> more_shots(2, 7);
   std::uniform_real_distribution<double> jitter(0.0, 0.015), into_stitch(0.05, 3.0);
   std::map<std::string, int> stages;
   int kills = 0;
@@ -592,14 +592,20 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
       }
       std::this_thread::sleep_for(std::chrono::duration<double>(jitter(rng)));
     } else if (k < 12) {
-      while (stage() != "stitch" && stage() != "frames" && secondsSince(t0) < 120 && !d.wait(0.0)) {
+      while (stage() != "stitch" && framesOnDisk() == 0 && secondsSince(t0) < 120 && !d.wait(0.0)) {
         std::this_thread::sleep_for(std::chrono::milliseconds(5));
       }
-      std::this_thread::sleep_for(std::chrono::duration<double>(into_stitch(rng)));
+      // Into the stitch, but never past its end (the frames after it take a second).
+      const double delay = into_stitch(rng);
+      const auto ts = Clock::now();
+      while (secondsSince(ts) < delay && framesOnDisk() == 0 && !d.wait(0.0)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
     } else {
-      const int target = framesOnDisk() + more_frames(rng);
-      while ((stage() != "frames" || framesOnDisk() < target) && secondsSince(t0) < 120 &&
-             !d.wait(0.0)) {
+      // One more frame on disk than at the last kill (the checkpoint is a file read, quick to
+      // poll on a loaded machine), then a few ms: kills land in table builds, renders, writes.
+      const int target = framesOnDisk() + (k % 2);
+      while (framesOnDisk() < target && secondsSince(t0) < 120 && !d.wait(0.0)) {
         std::this_thread::sleep_for(std::chrono::milliseconds(1));
       }
       std::this_thread::sleep_for(std::chrono::duration<double>(jitter(rng)));
