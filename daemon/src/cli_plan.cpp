@@ -90,7 +90,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     // The job's own frames, with its keyframes; its paths confined as `relcam run` does.
     daemon::Roots roots;
     roots.inputs = {std::filesystem::absolute(o.job).parent_path(), RELCAM_DATA_DIR,
-                   RELCAM_CONFIG_DIR};
+                    RELCAM_CONFIG_DIR};
     auto resolved = roots.resolved();
     if (!resolved) return usage(resolved.error());
     auto job = daemon::loadJob(o.job, *resolved, daemon::JobLimits{});

@@ -9,8 +9,8 @@
 #include <fstream>
 
 #include "bad_jobs.h"
-#include "test_util.h"
 #include "relcam/daemon/paths.h"
+#include "test_util.h"
 
 namespace fs = std::filesystem;
 using namespace relcam;
