@@ -30,7 +30,8 @@
 // i-lines against ground-truth.json (matched by file name), and the panorama (an 8- or 16-bit
 // sRGB image with alpha, e.g. enblend's TIFF, decoded to linear) against the truth. With
 // --aligned-pto, also writes the project turned by the inverse of its common rotation (into the
-// truth's gauge), to render the panorama as its user would orient it.
+// truth's gauge), to render the panorama as its user would orient it. The project's control
+// points are checked against the truth too (the angle between their ends' true rays).
 //
 // Angles: Hugin's y, p, r are read as relcam's yaw (right), pitch (up), roll
 // (docs/conventions.md, sphere.h cameraToWorld), as calib::writePto writes them; the bench
@@ -761,9 +762,12 @@ int evaluate(const Args& a) {
   std::map<std::string, Eigen::Matrix3d> by_file;
   for (const auto& s : gt->shots) by_file[s.file] = s.pose.camera_to_world;
   std::vector<Eigen::Matrix3d> est, tru;
+  std::vector<std::optional<Eigen::Matrix3d>> truth_of_image;  // per pto image
   json files = json::array();
   for (const auto& img : images) {
     const auto it = by_file.find(fs::path(img.file).filename().string());
+    truth_of_image.push_back(it == by_file.end() ? std::nullopt
+                                                 : std::optional<Eigen::Matrix3d>(it->second));
     if (it == by_file.end()) continue;
     files.push_back(it->first);
     est.push_back(cameraToWorld(degToRad(img.yaw), degToRad(img.pitch), degToRad(img.roll)));
@@ -774,6 +778,44 @@ int evaluate(const Args& a) {
                  {"matched", est.size()},      {"truth_shots", gt->shots.size()},
                  {"rotation", toJson(rs)},     {"files", files},
                  {"lens", ptoLens(images)}};
+  // The control points against the truth: the angle between the true rays of their two ends
+  // (the true lens and rotations), in pixels at the image centre. Far scene: 0 for a right
+  // match; the near room adds its parallax.
+  {
+    std::ifstream again(a.options.at("pto"));
+    std::string line;
+    std::vector<double> px;
+    while (std::getline(again, line)) {
+      if (line.rfind("c ", 0) != 0) continue;
+      std::istringstream tokens(line.substr(2));
+      std::string tok;
+      std::map<std::string, double> v;
+      while (tokens >> tok) {
+        if (tok.size() > 1) v[tok.substr(0, 1)] = std::strtod(tok.c_str() + 1, nullptr);
+      }
+      const auto ia = static_cast<std::size_t>(v["n"]), ib = static_cast<std::size_t>(v["N"]);
+      if (ia >= truth_of_image.size() || ib >= truth_of_image.size() || !truth_of_image[ia] ||
+          !truth_of_image[ib]) {
+        continue;
+      }
+      // Hugin's pixel centres are at integers, relcam's at half-integers.
+      const auto ra = gt->lens.unproject({v["x"] + 0.5, v["y"] + 0.5});
+      const auto rb = gt->lens.unproject({v["X"] + 0.5, v["Y"] + 0.5});
+      if (!ra || !rb) continue;
+      const double ang = angleBetween(*truth_of_image[ia] * ra->normalized(),
+                                      *truth_of_image[ib] * rb->normalized());
+      px.push_back(ang * (gt->lens.model == lens::Lens::Model::kFisheye ? gt->lens.fisheye.f
+                                                                        : gt->lens.brown.fx));
+    }
+    std::sort(px.begin(), px.end());
+    auto above = [&](double t) {
+      return static_cast<std::size_t>(px.end() - std::upper_bound(px.begin(), px.end(), t));
+    };
+    result["control_points"] = {{"count", px.size()},
+                                {"median_px", px.empty() ? 0.0 : px[px.size() / 2]},
+                                {"above_2px", above(2.0)},
+                                {"above_10px", above(10.0)}};
+  }
   if (a.options.contains("aligned-pto")) {
     std::ifstream again(a.options.at("pto"));
     std::stringstream text;

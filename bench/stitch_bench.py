@@ -219,19 +219,33 @@ def hugin_run(variant, cap, cdir, rundir, bench_bin):
     pto = next((rundir / n for n in ("opt.pto", "clean.pto", "start.pto")
                 if (rundir / n).exists()), None)
     if pto is not None:
-        cmd = [str(bench_bin), "evaluate", str(cdir), "--pto", str(pto)]
-        if (rundir / "pano.tif").exists():
-            cmd += ["--pano", str(rundir / "pano.tif")]
-        p = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
-        if p.returncode == 0:
-            rec["evaluation"] = json.loads(p.stdout)
-            rec["evaluated_pto"] = pto.name
+        rec["evaluated_pto"] = pto.name
+        evaluate(rec, cdir, rundir, bench_bin)
     if variant in HUGIN_RUNS:
         reorient(rec, cdir, rundir, bench_bin)
     # The remapped layers are large (48 x 4096 x 2048 at full size): drop them.
     for p in rundir.glob("remap*.tif"):
         p.unlink()
     return rec
+
+
+def evaluate(rec, cdir, rundir, bench_bin):
+    """relcam_stitch_bench evaluate on the run's project and panorama (and the re-oriented
+    ones when they exist)."""
+    pto = rundir / rec["evaluated_pto"]
+    cmd = [str(bench_bin), "evaluate", str(cdir), "--pto", str(pto)]
+    if (rundir / "pano.tif").exists():
+        cmd += ["--pano", str(rundir / "pano.tif")]
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
+    if p.returncode == 0:
+        rec["evaluation"] = json.loads(p.stdout)
+    if (rundir / "pano-reoriented.tif").exists() and (rundir / "reoriented.pto").exists():
+        p = subprocess.run([str(bench_bin), "evaluate", str(cdir), "--pto",
+                            str(rundir / "reoriented.pto"), "--pano",
+                            str(rundir / "pano-reoriented.tif")], stdout=subprocess.PIPE,
+                           text=True)
+        if p.returncode == 0:
+            rec["reoriented"] = json.loads(p.stdout)
 
 
 def reorient(rec, cdir, rundir, bench_bin):
@@ -260,12 +274,7 @@ def reorient(rec, cdir, rundir, bench_bin):
     for f in rundir.glob("reoriented[0-9]*.tif"):
         f.unlink()
     if all(m["rc"] == 0 for m in more):
-        p = subprocess.run([str(bench_bin), "evaluate", str(cdir), "--pto",
-                            str(rundir / "reoriented.pto"), "--pano",
-                            str(rundir / "pano-reoriented.tif")], stdout=subprocess.PIPE,
-                           text=True)
-        if p.returncode == 0:
-            rec["reoriented"] = json.loads(p.stdout)
+        evaluate(rec, cdir, rundir, bench_bin)
 
 
 def median_run(runs):
@@ -386,6 +395,10 @@ def hugin_details(results):
                 if r.get("images_without_control_points"):
                     bits.append("images without control points: " +
                                 ", ".join(map(str, r["images_without_control_points"])))
+            cpt = ev.get("control_points")
+            if cpt and cpt.get("count"):
+                bits.append(f"against the truth: control points' median {cpt['median_px']:.2f} "
+                            f"px, {cpt['above_2px']} above 2 px, {cpt['above_10px']} above 10 px")
             if ev.get("lens"):
                 bits.append("lens " + ", ".join(f"{k} {v:.6g}" for k, v in ev["lens"].items()))
             if not r["ok"]:
@@ -422,6 +435,11 @@ def write_report(out_dir, results, meta):
         f"{r['pairs']} pairs, {r['shots_placed_by_prior']} shots placed by the prior; parallax "
         f"median {r['parallax_median_px']:.3f} px, max {r['parallax_max_px']:.2f} px"
         + (f"; diagnostics: {'; '.join(r['diagnostics'])}" if r["diagnostics"] else "")
+        + (f"; relcam.pto's lens (calib::writePto: v {r['hugin_lens_written']['v']:.4g}) "
+           f"against the calibration's: {r['hugin_lens_written']['max_px']:.1f} px max, "
+           f"{r['hugin_lens_written']['rms_px']:.2f} px RMS; refitted with v free (v "
+           f"{r['hugin_lens_refit']['v']:.4f}): {r['hugin_lens_refit']['max_px']:.3f} px max"
+           if "hugin_lens_written" in r else "")
         for c, r in rel.items())
     text = f"""# Stitching: relcam against Hugin
 
@@ -455,7 +473,9 @@ off the commanded ones; 25 % overlap. relcam is given the true model as its cali
   the rotation G of the whole panorama (the Karcher mean of the world-frame errors R_est
   R_true^T, started from their chordal mean): the registration's own error, what seams show.
   For images of a far scene G is a gauge freedom: relcam pins it with the priors on the
-  commanded angles, Hugin with its anchor image (image 0 at its start position).
+  commanded angles, Hugin with its anchor image (here the horizon shot nearest yaw 0), held at
+  its start position except for its roll, which autooptimiser frees; the user run then levels
+  the panorama (`-l`).
 - *PSNR*: of the covered pixels against the truth (the radiance seen from the head's origin:
   the far environment, or the near room), weighted by solid angle, peak 1 in linear units;
   Hugin's 8-bit enblend TIFF is decoded as sRGB. *Coverage*: covered fraction of the sphere.
@@ -488,27 +508,40 @@ The fast form (the 320 x 240 capture, one run; relcam alone when Hugin is absent
     python3 bench/stitch_bench.py build/dev --fast --out build/dev/bench-fast
 
 Hugin's steps per run (in the run's directory; `SHOTS` the capture's PNGs, `HFOV` the nominal
-field of view, `W`x`H` relcam's panorama size):
+field of view, `K` the anchor: the horizon shot nearest yaw 0, `W`x`H` relcam's panorama
+size):
 
     # hugin: a user with the commanded angles and the nominal lens
     pto_gen -o start.pto -p 0 -f HFOV SHOTS
-    pto_var --set=y0=PAN0,p0=TILT0,r0=0,y1=... -o start.pto start.pto
-    cpfind --prealigned --ncores=2 -o cp.pto start.pto
+    pto_var --set=y0=PAN0,p0=TILT0,r0=0,y1=... --anchor=K -o start.pto start.pto
+    cpfind --prealigned --ncores=2 -o cp.pto start.pto     # hugin-fullscale: --fullscale
     cpclean -o clean.pto cp.pto
-    autooptimiser -a -m -o opt.pto clean.pto
-    # hugin-cal: the same from predicted.pto's lens and rotations, positions only
-    pto_gen ...; pto_var --set=v=V,a=A,b=B,c=C,d=D,e=E,y0=...  (relcam's calibrated lens, the
-                                                              rig model's predicted rotations)
-    cpfind ...; cpclean ...
-    pto_var --opt=y,p,r,!y0,!p0,!r0 -o clean.pto clean.pto
+    autooptimiser -a -m -l -o opt.pto clean.pto
+    # hugin-cal: relcam's calibrated lens refitted to Hugin's model (predicted.pto, v free) and
+    # the rig model's predicted rotations; positions only
+    pto_gen -o start.pto -p 0 -f HFOV SHOTS
+    pto_var --set=v=V,a=A,b=B,c=C,d=D,e=E,y0=Y0,p0=P0,r0=R0,... --anchor=K -o start.pto start.pto
+    cpfind --prealigned --fullscale --ncores=2 -o cp.pto start.pto  # -dense: --sieve2size=10
+    cpclean -o clean.pto cp.pto
+    pto_var --opt=y,p,r,!yK,!pK,!rK -o clean.pto clean.pto
     autooptimiser -n -m -o opt.pto clean.pto
-    # relcam+nona: relcam.pto, its lens linked to image 0's
+    # relcam+nona: relcam-refit.pto (relcam-pto: relcam.pto), every image's lens linked to
+    # image 0's (v=0 a=0 ...), photometry only
     autooptimiser -m -o opt.pto start.pto
     # all: the output and the blend
     pano_modify --projection=2 --fov=360x180 --canvas=WxH --ldr-file=TIF --ldr-compression=NONE -o final.pto opt.pto
     nona -m TIFF_m -o remap final.pto
     enblend --wrap=horizontal -fWxH -o pano.tif -- remap*.tif
     relcam_stitch_bench evaluate CAPTURE_DIR --pto opt.pto --pano pano.tif
+    # re-oriented (not timed): every image turned by the inverse of the common rotation
+    relcam_stitch_bench evaluate CAPTURE_DIR --pto opt.pto --aligned-pto reoriented.pto
+    pano_modify ... -o final-reoriented.pto reoriented.pto; nona ...; enblend ... -o pano-reoriented.tif
+
+`relcam_stitch_bench capture NAME --out DIR --runs N` writes the capture and runs relcam
+(`relcam.json`, `relcam.pto`, `relcam-refit.pto`, `predicted.pto`; `--panoramas 1` adds
+relcam's panorama and the truth as EXR). `python3 bench/stitch_bench.py build/h2 --report-only
+--out bench` rewrites this file from `stitch.json` (evaluating Hugin's runs again where the work
+directory is kept).
 
 With `--work DIR` the captures and each run's directory stay (`hugin.log` there has every
 command and its output).
@@ -524,8 +557,19 @@ command and its output).
         if DISCUSSION_MARKER in old:
             kept = old.split(DISCUSSION_MARKER, 1)[1].lstrip("\n")
     path.write_text(text + ("\n" + kept if kept else ""))
-    (Path(out_dir) / "stitch.json").write_text(json.dumps({"meta": meta, "results": results},
-                                                          indent=1) + "\n")
+    (Path(out_dir) / "stitch.json").write_text(json.dumps({"meta": meta,
+                                                           "results": compact(results)},
+                                                          separators=(",", ":")) + "\n")
+
+
+def compact(x):
+    """The results without per-shot lists and with long command lines cut (stitch.json)."""
+    if isinstance(x, dict):
+        return {k: (v[:160] + " ..." if k == "cmd" and len(v) > 160 else compact(v))
+                for k, v in x.items() if k not in ("files", "aligned_deg_per_shot")}
+    if isinstance(x, list):
+        return [compact(v) for v in x]
+    return x
 
 
 def main():
@@ -547,8 +591,9 @@ def main():
                     "directory, removed at the end)")
     ap.add_argument("--no-hugin", action="store_true")
     ap.add_argument("--report-only", action="store_true",
-                    help="rewrite OUT/STITCH.md from OUT/stitch.json (re-orienting the table's "
-                    "Hugin runs where that was not done, when their work directory is kept)")
+                    help="rewrite OUT/STITCH.md from OUT/stitch.json; where the work directory "
+                    "is kept, evaluate Hugin's runs again and re-orient the table's runs where "
+                    "that was not done")
     a = ap.parse_args()
     captures = ["small"] if a.fast else a.captures.split(",")
     runs = 1 if a.fast else a.runs
@@ -562,12 +607,17 @@ def main():
         saved = json.loads((Path(a.out) / "stitch.json").read_text())
         meta, results = saved["meta"], saved["results"]
         for cap, res in results.items():
+            cdir = Path(meta["work"]) / cap
             for variant, runs in res.get("hugin", {}).items():
+                for j, rec in enumerate(runs):  # evaluate again (a newer evaluate's figures)
+                    rundir = cdir / f"{variant}-{j + 1}"
+                    if rundir.exists() and "evaluated_pto" in rec:
+                        evaluate(rec, cdir, rundir, bench_bin)
                 k = median_run(runs)
-                rundir = Path(meta["work"]) / cap / f"{variant}-{k + 1}"
+                rundir = cdir / f"{variant}-{k + 1}"
                 if variant in HUGIN_RUNS and "reoriented" not in runs[k] and rundir.exists():
                     print(f"== {cap}: {variant}, run {k + 1}: re-orienting", file=sys.stderr)
-                    reorient(runs[k], Path(meta["work"]) / cap, rundir, bench_bin)
+                    reorient(runs[k], cdir, rundir, bench_bin)
         write_report(a.out, results, meta)
         return
     missing = [t for t in HUGIN_TOOLS if shutil.which(t) is None]
