@@ -2,7 +2,8 @@
 # Builds and runs every test: the dev build (-Werror) with the default test set (unit,
 # accuracy, the fast form of the dense sweep), then the same tests under AddressSanitizer and
 # UndefinedBehaviorSanitizer, then the benchmark in its fast form (a smoke run; the committed
-# bench/REPORT.md, bench/RENDER.md, bench/DAEMON.md and bench/SCALE.md come from the full runs),
+# bench/REPORT.md, bench/RENDER.md, bench/DAEMON.md, bench/SCALE.md and bench/STITCH.md come from
+# the full runs; the stitch bench's fast form runs relcam alone, Hugin being a --bench dependency),
 # then a minute of fuzzing the job parser (tests/fuzz/). Slow sweeps:
 # ctest --preset accuracy -L slow.
 set -euo pipefail
@@ -21,6 +22,7 @@ echo "== benchmark (fast form)"
 ./build/dev/bench/relcam_render_bench --fast --out build/dev/bench-fast
 python3 bench/daemon_bench.py build/dev --fast --out build/dev/bench-fast >/dev/null
 python3 bench/scale_bench.py build/dev --fast --out build/dev/bench-fast >/dev/null
+python3 bench/stitch_bench.py build/dev --fast --no-hugin --out build/dev/bench-fast >/dev/null
 # The job parser under libFuzzer with ASan + UBSan for a minute (tests/fuzz/), on a fresh copy of
 # the seeds: config/jobs/*.yaml and the parser tests' hostile corpus. A crash, leak, hang or
 # broken contract fails the script and leaves the reproducer in build/fuzz/run/artifacts/.

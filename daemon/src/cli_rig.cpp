@@ -48,6 +48,7 @@ struct RigCliOptions {
   std::string scene;  ///< simulated camera: the far environment, a panorama file
   bool no_resume = false;
   int max_attempts = 3;
+  double device_wait_s = 0.0;
   CLI::App* status = nullptr;
   CLI::App* move = nullptr;
   CLI::App* park = nullptr;
@@ -193,6 +194,8 @@ int runCapture(const RigCliOptions& o, std::ostream& out, std::ostream& err) {
   co.out_dir = o.out_dir;
   co.resume = !o.no_resume;
   co.max_attempts = o.max_attempts;
+  co.device_wait = std::chrono::duration_cast<rig::Clock::Duration>(
+      std::chrono::duration<double>(o.device_wait_s));
   co.approach_deg = cfg->approach_deg;
   co.rig_json = cfg->toJson();
   if (!o.scene.empty()) co.rig_json["scene_panorama"] = o.scene;
@@ -208,6 +211,13 @@ int runCapture(const RigCliOptions& o, std::ostream& out, std::ostream& err) {
         break;
       case E::kParked:
         if (!p.message.empty()) fmt::print(err, "parking failed: {}\n", p.message);
+        break;
+      case E::kWaiting:
+        fmt::print(err, "shot {}: waiting for the device to come back (head parked): {}\n", p.shot,
+                   p.message);
+        break;
+      case E::kDeviceBack:
+        fmt::print(err, "shot {}: the device is back {}\n", p.shot, p.message);
         break;
       default: break;
     }
@@ -231,11 +241,13 @@ int runCapture(const RigCliOptions& o, std::ostream& out, std::ostream& err) {
   const double n = static_cast<double>(std::max<std::size_t>(1, s->total));
   auto ms = [n](auto d) { return std::chrono::duration<double, std::milli>(d).count() / n; };
   fmt::print(out,
-             "capture set {}: {} shots ({} taken now, {} already there, {} retries)\n"
+             "capture set {}: {} shots ({} taken now, {} already there, {} retries, {} device "
+             "faults waited out)\n"
              "per shot: rig move+settle {:.0f} ms, capture {:.0f} ms; host render {:.1f} ms, "
              "write {:.1f} ms\n",
-             o.out_dir, s->total, s->captured, s->skipped, s->retries, ms(s->budget.move),
-             ms(s->budget.capture), ms(s->budget.host_capture), ms(s->budget.host_write));
+             o.out_dir, s->total, s->captured, s->skipped, s->retries, s->device_waits,
+             ms(s->budget.move), ms(s->budget.capture), ms(s->budget.host_capture),
+             ms(s->budget.host_write));
   return 0;
 }
 
@@ -276,6 +288,12 @@ std::function<std::optional<int>()> addRigCommands(CLI::App& app, std::ostream& 
   o->capture->add_flag("--no-resume", o->no_resume, "fail if --out already holds a capture set");
   o->capture->add_option("--max-attempts", o->max_attempts, "attempts per shot (default 3)")
       ->check(CLI::Range(1, 100));
+  o->capture
+      ->add_option("--device-wait", o->device_wait_s,
+                   "seconds to wait, head parked, for a device that a fault took away "
+                   "(unplugged) before giving up (default 0: give up once the attempts "
+                   "are spent)")
+      ->check(CLI::Range(0.0, 86400.0));
 
   return [o, &out, &err]() -> std::optional<int> {
     if (o->status->parsed() || o->move->parsed() || o->park->parsed()) return runRig(*o, out, err);

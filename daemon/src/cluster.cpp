@@ -284,6 +284,16 @@ Expected<State> submit(const SubmitOptions& o, const Runner& run,
   if (!resolved) return std::unexpected(resolved.error());
   auto parsed = loadJob(st.job_file, *resolved, JobLimits{});
   if (!parsed) return std::unexpected(parsed.error());
+  if (parsed->stitch) {
+    // The rig is on one machine, and the stitch is one process: neither splits into frame
+    // tasks. Run them there (relcam run / relcamd), then submit a job on its panorama.
+    return fail(
+        ErrorCode::kUnsupported,
+        fmt::format("{}: relcam cluster renders jobs with a 'panorama' only; this job {} "
+                    "and stitches. Run it with relcamd or `relcam run` on the rig's "
+                    "machine, or submit a job whose panorama is its OUT/panorama.exr",
+                    st.job_file.string(), parsed->capture ? "captures" : "reads a capture set"));
+  }
   st.job_name = parsed->name;
   st.job_hash = jobHash(*parsed);
   st.frames = parsed->frames;

@@ -415,6 +415,8 @@ Expected<void> parseCapture(const Node& n, Job& job, const Roots& roots, const J
   c.overlap = overlap;
   RELCAM_TRY(attempts, f.integer("max_attempts", 3, 1, 100));
   c.max_attempts = int(attempts);
+  RELCAM_TRY(device_wait, f.number("device_wait_s", 0.0, 0.0, 86400.0));
+  c.device_wait_s = device_wait;
   if (f.optional("scene") != nullptr) {
     if (cfg->camera_driver != "sim") {
       return std::unexpected(at(*f.optional("scene"), f.field("scene"),

@@ -93,6 +93,8 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
   co.out_dir = dir;
   co.resume = true;
   co.max_attempts = c.max_attempts;
+  co.device_wait = std::chrono::duration_cast<rig::Clock::Duration>(
+      std::chrono::duration<double>(c.device_wait_s));
   co.approach_deg = cfg->approach_deg;
   co.rig_json = cfg->toJson();
   if (c.scene) co.rig_json["scene_panorama"] = c.scene->string();
@@ -108,6 +110,17 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
                         p.message));
     } else if (p.event == E::kParked && !p.message.empty() && o.log) {
       o.log(fmt::format("capture: parking failed: {}", p.message));
+    } else if (p.event == E::kWaiting) {
+      report("waiting", int(p.done), int(p.total), p.total ? double(p.done) / double(p.total) : 1);
+      if (o.log) {
+        o.log(
+            fmt::format("capture: shot {}: waiting up to {:.0f} s for the device to come back "
+                        "(head parked): {}",
+                        p.shot, c.device_wait_s, p.message));
+      }
+    } else if (p.event == E::kDeviceBack) {
+      report("capture", int(p.done), int(p.total), p.total ? double(p.done) / double(p.total) : 1);
+      if (o.log) o.log(fmt::format("capture: shot {}: the device is back {}", p.shot, p.message));
     }
     if (o.should_stop && o.should_stop() && !stop_requested.exchange(true) && session) {
       session->requestStop();
@@ -140,8 +153,10 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
   }
   if (auto g = r->writeGroundTruth(dir); !g) return std::unexpected(g.error());
   if (o.log) {
-    o.log(fmt::format("capture: {} shots ({} now, {} already there, {} retries)", got.total,
-                      got.captured, got.skipped, got.retries));
+    o.log(
+        fmt::format("capture: {} shots ({} now, {} already there, {} retries, {} device "
+                    "faults waited out)",
+                    got.total, got.captured, got.skipped, got.retries, got.device_waits));
   }
   return {};
 }

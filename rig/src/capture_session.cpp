@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cerrno>
 
 namespace relcam::rig {
@@ -20,6 +21,34 @@ void CaptureSession::report(CaptureProgress::Event e, std::size_t shot, int atte
 void CaptureSession::parkQuietly() {
   auto p = mount_.park();
   report(CaptureProgress::Event::kParked, 0, 1, p ? std::string() : p.error().describe());
+}
+
+bool CaptureSession::waitForDevices(std::size_t shot, int attempt, const Error& fault) {
+  report(CaptureProgress::Event::kWaiting, shot, attempt, fault.describe());
+  camera_.close();
+  parkQuietly();  // best effort: the mount may be the device that is gone
+  const auto w0 = clock_.now();
+  const auto deadline = w0 + options_.device_wait;
+  const Clock::Duration poll =
+      options_.retry_delay > Clock::Duration(0) ? options_.retry_delay : std::chrono::seconds(1);
+  bool back = false;
+  while (!stop_.load() && clock_.now() < deadline) {
+    clock_.sleepFor(std::min(poll, deadline - clock_.now()));
+    // Both devices must answer: the mount by a status read (not only an open handle), the
+    // camera by opening its stream.
+    if (mount_.connect() && mount_.status() && camera_.open()) {
+      back = true;
+      break;
+    }
+    camera_.close();
+  }
+  summary_.budget.device_wait += clock_.now() - w0;
+  if (back) {
+    ++summary_.device_waits;
+    report(CaptureProgress::Event::kDeviceBack, shot, attempt,
+           fmt::format("after {:.1f} s", std::chrono::duration<double>(clock_.now() - w0).count()));
+  }
+  return back;
 }
 
 Expected<CaptureSummary> CaptureSession::run() {
@@ -55,6 +84,7 @@ Expected<CaptureSummary> CaptureSession::run() {
                          true);
     }
     const MountPose target{shot.yaw_deg, shot.pitch_deg, shot.dolly_mm};
+    bool waited = false;  // for a device to come back, during this shot
     for (int attempt = 1;; ++attempt) {
       auto step = [&]() -> Expected<ShotRecord> {
         if (auto c = mount_.connect(); !c) return std::unexpected(c.error());
@@ -112,6 +142,26 @@ Expected<CaptureSummary> CaptureSession::run() {
           shot.dolly_mm ? fmt::format(", dolly {} mm", *shot.dolly_mm) : "", e.message);
       const bool emergency = e.sys_errno == ECANCELED;
       const bool transient = e.code == ErrorCode::kIo && !emergency;
+      if (transient && attempt >= options_.max_attempts && !stop_.load() && !waited &&
+          options_.device_wait > Clock::Duration(0)) {
+        waited = true;
+        if (waitForDevices(shot.index, attempt, e)) {
+          attempt = 0;  // the shot afresh, with max_attempts attempts
+          continue;
+        }
+        if (stop_.load()) {
+          return failAndPark(Error{ErrorCode::kIo,
+                                   fmt::format("capture stopped while waiting for a device at "
+                                               "shot {} ({} of {} done)",
+                                               shot.index, done_, summary_.total),
+                                   ECANCELED},
+                             true);
+        }
+        e.message += fmt::format(
+            " (gave up after {} attempts and {:.0f} s waiting for the device to come back)",
+            attempt, std::chrono::duration<double>(options_.device_wait).count());
+        return failAndPark(std::move(e), true);
+      }
       if (!transient || attempt >= options_.max_attempts || stop_.load()) {
         if (transient) e.message += fmt::format(" (gave up after {} attempts)", attempt);
         return failAndPark(std::move(e), !emergency);

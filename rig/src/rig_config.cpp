@@ -92,6 +92,49 @@ Expected<std::array<double, 3>> triple(const Node& n) {
   return a;
 }
 
+/// mount.sim.faults / camera.sim.faults: a list of {at_move | at_capture, fault, for_s, count,
+/// power_cycled}.
+Expected<std::vector<SimFault>> parseFaults(const Node& n, bool camera) {
+  const std::string what = camera ? "camera.sim.faults" : "mount.sim.faults";
+  const std::string at_key = camera ? "at_capture" : "at_move";
+  if (!n.isSequence()) return std::unexpected(n.error(what + ": expected a list of faults"));
+  if (n.children().size() > 1000) return std::unexpected(n.error(what + ": at most 1000 faults"));
+  std::vector<SimFault> out;
+  for (const Node& fn : n.children()) {
+    RELCAM_TRY(m, MapReader::of(fn, what + " entry"));
+    SimFault f;
+    RELCAM_TRY(at, m.requiredInteger(at_key, 1, 1'000'000));
+    RELCAM_TRY(kind, m.required<std::string>("fault"));
+    const std::string other = camera ? "stall" : "timeout";
+    if (kind == "unplug") {
+      f.kind = SimFault::Kind::kUnplug;
+    } else if (kind == other) {
+      f.kind = camera ? SimFault::Kind::kStall : SimFault::Kind::kTimeout;
+    } else {
+      return std::unexpected(
+          fn.find("fault")->error(fmt::format("fault '{}': unplug or {}", kind, other)));
+    }
+    f.at = static_cast<int>(at);
+    if (f.kind == SimFault::Kind::kUnplug) {
+      if (const Node* dn = fn.find("for_s")) {
+        RELCAM_TRY(d, m.required<double>("for_s"));
+        if (auto r = checkRange(*dn, "for_s", d, 0, 1e6); !r) return std::unexpected(r.error());
+        f.duration = std::chrono::duration_cast<Clock::Duration>(std::chrono::duration<double>(d));
+      }
+      if (!camera) {
+        RELCAM_TRY(pc, m.optional<bool>("power_cycled", false));
+        f.power_cycled = pc;
+      }
+    } else {
+      RELCAM_TRY(count, m.optionalInteger("count", 1, 1, 1000));
+      f.count = static_cast<int>(count);
+    }
+    if (auto fin = m.finish(); !fin) return std::unexpected(fin.error());
+    out.push_back(f);
+  }
+  return out;
+}
+
 /// camera.sim.scene.lens; the focal length and principal point default to the camera's
 /// hfov_deg and image centre.
 Expected<lens::Lens> parseLens(const Node& n, int w, int h, double hfov_deg) {
@@ -268,6 +311,11 @@ Expected<RigConfig> parseRigConfig(std::string_view text, std::string file_name)
     RELCAM_TRY(b, m.optional<double>("backlash_deg", 0.0));
     RELCAM_TRY(nz, m.optional<double>("noise_deg", 0.0));
     RELCAM_TRY(seed, m.optionalInteger("seed", 1, 0, std::numeric_limits<long long>::max()));
+    if (const Node* fn = m.optional("faults")) {
+      if (driver != "sim") return std::unexpected(fn->error("faults need mount driver sim"));
+      RELCAM_TRY(faults, parseFaults(*fn, false));
+      c.sim_mount_faults = std::move(faults);
+    }
     if (auto f = m.finish(); !f) return std::unexpected(f.error());
     if (auto r = checkRange(*sn, "backlash_deg", b, 0, 10); !r) return std::unexpected(r.error());
     if (auto r = checkRange(*sn, "noise_deg", nz, 0, 10); !r) return std::unexpected(r.error());
@@ -342,6 +390,11 @@ Expected<RigConfig> parseRigConfig(std::string_view text, std::string file_name)
     if (const Node* scene = m.optional("scene")) {
       RELCAM_TRY(so, parseScene(*scene, c.camera, c.sim_scene_near));
       c.sim_scene = std::move(so);
+    }
+    if (const Node* fn = m.optional("faults")) {
+      if (cdriver != "sim") return std::unexpected(fn->error("faults need camera driver sim"));
+      RELCAM_TRY(faults, parseFaults(*fn, true));
+      c.sim_camera_faults = std::move(faults);
     }
     if (auto f = m.finish(); !f) return std::unexpected(f.error());
   }
@@ -430,6 +483,7 @@ Expected<Rig> makeRig(const RigConfig& config, Clock& clock, Environment environ
   if (config.mount_driver == "sim") {
     auto m = std::make_unique<SimMount>(clock, config.mount, config.sim_mount);
     rig.sim_mount = m.get();
+    m->setFaults(config.sim_mount_faults);
     rig.mount = std::move(m);
   } else if (config.mount_driver == "maestro") {
     std::vector<std::uint16_t> pids;
@@ -456,6 +510,7 @@ Expected<Rig> makeRig(const RigConfig& config, Clock& clock, Environment environ
       };
     }
     auto cam = std::make_unique<SimCamera>(clock, config.camera, environment, std::move(attitude));
+    cam->setFaults(config.sim_camera_faults);
     if (config.sim_scene) {
       auto scene = std::make_shared<const SimScene>(*config.sim_scene, environment);
       cam->setRenderer([scene](const MountPose& axes, const Exposure& exposure) {

@@ -57,8 +57,21 @@ SimCamera::SimCamera(Clock& clock, SimCameraOptions options, Environment environ
       env_(environment ? std::move(environment) : Environment(defaultEnvironment)),
       attitude_(std::move(attitude)) {}
 
+void SimCamera::setFaults(std::vector<SimFault> faults) {
+  std::scoped_lock lock(mutex_);
+  faults_ = std::move(faults);
+}
+
+void SimCamera::replugIfDueLocked() {
+  if (!plugged_ && replug_at_ && clock_.now() >= *replug_at_) {
+    plugged_ = true;
+    replug_at_.reset();
+  }
+}
+
 Expected<void> SimCamera::open() {
   std::scoped_lock lock(mutex_);
+  replugIfDueLocked();
   if (!plugged_) return fail(ErrorCode::kIo, "sim camera: no device (unplugged)", ENODEV);
   if (open_) return {};
   open_ = true;
@@ -117,6 +130,19 @@ Expected<Frame> SimCamera::capture(Clock::TimePoint not_before) {
   Clock::TimePoint start{};
   {
     std::scoped_lock lock(mutex_);
+    for (const SimFault& f : faultsAt(faults_, ++captures_)) {
+      if (f.kind == SimFault::Kind::kStall) {
+        stall_ += f.count;
+      } else if (f.kind == SimFault::Kind::kUnplug) {
+        plugged_ = false;
+        if (f.duration) {
+          replug_at_ = clock_.now() + *f.duration;
+        } else {
+          replug_at_.reset();
+        }
+      }
+    }
+    replugIfDueLocked();
     if (!plugged_) {
       open_ = false;
       return fail(ErrorCode::kIo, "sim camera: no device (unplugged)", ENODEV);
@@ -151,6 +177,7 @@ void SimCamera::unplug() {
   std::scoped_lock lock(mutex_);
   plugged_ = false;
   open_ = false;
+  replug_at_.reset();
 }
 
 void SimCamera::replug() {

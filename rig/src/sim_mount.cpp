@@ -7,7 +7,8 @@
 namespace relcam::rig {
 
 SimMount::SimMount(Clock& clock, ServoMountConfig config, SimMountOptions options)
-    : options_(std::move(options)),
+    : clock_(clock),
+      options_(std::move(options)),
       device_(std::make_unique<FakeMaestro>(clock, options_.model, options_.serial)),
       mount_(*device_, clock, std::move(config), "sim") {}
 
@@ -57,19 +58,70 @@ void SimMount::settleTruth(const MountPose& reported) {
   has_last_ = true;
 }
 
+void SimMount::setFaults(std::vector<SimFault> faults) {
+  std::scoped_lock lock(mutex_);
+  faults_ = std::move(faults);
+}
+
+void SimMount::fireFaults() {
+  std::vector<SimFault> due;
+  {
+    std::scoped_lock lock(mutex_);
+    due = faultsAt(faults_, ++moves_);
+  }
+  for (const SimFault& f : due) {
+    if (f.kind == SimFault::Kind::kTimeout) {
+      device_->failNextTransfers(f.count);
+    } else if (f.kind == SimFault::Kind::kUnplug) {
+      device_->unplug();
+      std::scoped_lock lock(mutex_);
+      unplugged_ = true;
+      power_cycled_ = f.power_cycled;
+      replug_at_.reset();
+      if (f.duration) replug_at_ = clock_.now() + *f.duration;
+    }
+  }
+}
+
+void SimMount::replugIfDue() {
+  bool power_cycled = false;
+  {
+    std::scoped_lock lock(mutex_);
+    if (!unplugged_ || !replug_at_ || clock_.now() < *replug_at_) return;
+    unplugged_ = false;
+    replug_at_.reset();
+    power_cycled = power_cycled_;
+  }
+  device_->replug(power_cycled);
+}
+
+Expected<void> SimMount::connect() {
+  replugIfDue();
+  return mount_.connect();
+}
+
+Expected<MountStatus> SimMount::status() {
+  replugIfDue();
+  return mount_.status();
+}
+
 Expected<MountPose> SimMount::moveTo(const MountPose& target) {
+  fireFaults();
+  replugIfDue();
   auto r = mount_.moveTo(target);
   if (r) settleTruth(*r);
   return r;
 }
 
 Expected<MountPose> SimMount::park() {
+  replugIfDue();
   auto r = mount_.park();
   if (r) settleTruth(*r);
   return r;
 }
 
 Expected<MountPose> SimMount::home() {
+  replugIfDue();
   auto r = mount_.home();
   if (r) settleTruth(*r);
   return r;

@@ -165,6 +165,19 @@ TEST_F(ClusterSeam, BadArgumentsAndJobsAreRefused) {
   ASSERT_FALSE(st);
   EXPECT_NE(st.error().message.find("job.yaml:"), std::string::npos) << st.error().message;
   EXPECT_TRUE(slurm.callsOf("sbatch").empty());
+  // A job that captures and stitches is refused with what to do instead: the rig and the
+  // stitch do not split into frame tasks.
+  std::ofstream(dir_ / "job.yaml", std::ios::trunc)
+      << relcam::test::writeCaptureJob(dir_, "staged", 4, 256);
+  opts_.roots = {dir_, fs::path(RELCAM_SOURCE_DIR) / "data"};
+  auto staged = cl::submit(opts_, slurm.runner());
+  ASSERT_FALSE(staged);
+  EXPECT_EQ(staged.error().code, relcam::ErrorCode::kUnsupported);
+  EXPECT_NE(staged.error().message.find("this job captures and stitches"), std::string::npos)
+      << staged.error().message;
+  EXPECT_NE(staged.error().message.find("OUT/panorama.exr"), std::string::npos);
+  EXPECT_TRUE(slurm.callsOf("sbatch").empty());
+  EXPECT_FALSE(fs::exists(dir_ / "out"));
 }
 
 TEST_F(ClusterSeam, PhasesFromScontrol) {

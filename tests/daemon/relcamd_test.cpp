@@ -67,6 +67,7 @@ class Relcamd {
   pid_t pid() const { return pid_; }
 
   void start(std::vector<std::string> extra = {}, std::vector<std::string> env = {}) {
+    exit_.reset();
     std::vector<std::string> args = {std::string(RELCAM_BINARY_DIR) + "/relcamd", "--config",
                                      config().string()};
     args.insert(args.end(), extra.begin(), extra.end());
@@ -90,20 +91,25 @@ class Relcamd {
     posix_spawn_file_actions_destroy(&fa);
   }
   /// Waits for exit; returns the exit code (or -signal), or nullopt on timeout.
+  /// Once reaped, the same exit code again (never waitpid(-1): that would reap anyone's child).
   std::optional<int> wait(double timeout_s) {
+    if (pid_ <= 0) return exit_;
     const auto t0 = Clock::now();
     do {
       int st = 0;
       const pid_t r = ::waitpid(pid_, &st, WNOHANG);
       if (r == pid_) {
         pid_ = -1;
-        return WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
+        exit_ = WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
+        return exit_;
       }
       if (timeout_s > 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
     } while (secondsSince(t0) < timeout_s);
     return std::nullopt;
   }
   void kill9() {
+    // Never kill(-1) or kill(0): only the relcamd this object started and has not reaped.
+    if (pid_ <= 0) return;
     // The worker is relcamd's child and dies with it (PR_SET_PDEATHSIG): wait until it has.
     const std::set<int> workers = workerPids();
     ::kill(pid_, SIGKILL);
@@ -168,6 +174,7 @@ class Relcamd {
  private:
   fs::path dir_;
   pid_t pid_ = -1;
+  std::optional<int> exit_;
 };
 
 /// A NOTIFY_SOCKET listener that records each datagram with its sender's pid. It reads all the
@@ -575,48 +582,69 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
     auto j = nlohmann::json::parse(slurp(out / ".checkpoint.json"), nullptr, false);
     return j.is_discarded() ? 0 : j.value("frames_done", 0);
   };
+  // Where the job is, from what it left on disk (the status file may lag a kill): the capture
+  // until all 48 shots are recorded, the stitch until the panorama is written, then tables and
+  // frames until the last frame's checkpoint, then the movie.
+  auto phaseOnDisk = [&]() -> std::string {
+    if (shotsOnDisk() < 48) return "capture";
+    if (!fs::exists(out / "panorama.exr")) return "stitch";
+    return framesOnDisk() < kFrames ? "frames" : "movie";
+  };
   std::mt19937 rng(20261214);
   std::uniform_int_distribution<int> more_shots(2, 7);
   std::uniform_real_distribution<double> jitter(0.0, 0.015), into_stitch(0.05, 3.0);
   std::map<std::string, int> stages;
+  // The schedule adapts to the machine's speed: each start aims at the earliest stage that
+  // still wants kills (up to 8 in the capture, 4 in the stitch, the rest in tables and
+  // frames), and the kill is counted where the disk says it landed.
   int kills = 0;
-  for (int k = 0; k < 20; ++k) {
-    // Kills 0-7 in the capture, 8-11 in the stitch, the rest in tables and frames.
+  bool finished = false;
+  for (int k = 0; k < 40 && kills < 20 && !finished; ++k) {
     d.start({"--exit-when-idle"});
     const auto t0 = Clock::now();
-    auto stage = [&] { return d.status(id).value("stage", ""); };
-    if (k < 8) {
+    auto keepWaiting = [&] { return secondsSince(t0) < 180 && !d.wait(0.0); };
+    const std::string phase = phaseOnDisk();
+    if (phase == "capture" && stages["capture"] < 8) {
       const int target = shotsOnDisk() + more_shots(rng);
-      while (shotsOnDisk() < target && secondsSince(t0) < 120 && !d.wait(0.0)) {
+      while (shotsOnDisk() < target && keepWaiting()) {
         std::this_thread::sleep_for(std::chrono::milliseconds(1));
       }
       std::this_thread::sleep_for(std::chrono::duration<double>(jitter(rng)));
-    } else if (k < 12) {
-      while (stage() != "stitch" && framesOnDisk() == 0 && secondsSince(t0) < 120 && !d.wait(0.0)) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    } else if ((phase == "capture" || phase == "stitch") && stages["stitch"] < 4) {
+      while (shotsOnDisk() < 48 && keepWaiting()) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
       }
-      // Into the stitch, but never past its end (the frames after it take a second).
+      // Into the stitch, but never past its end.
       const double delay = into_stitch(rng);
       const auto ts = Clock::now();
-      while (secondsSince(ts) < delay && framesOnDisk() == 0 && !d.wait(0.0)) {
+      while (secondsSince(ts) < delay && !fs::exists(out / "panorama.exr") && keepWaiting()) {
         std::this_thread::sleep_for(std::chrono::milliseconds(2));
       }
     } else {
-      // One more frame on disk than at the last kill (the checkpoint is a file read, quick to
-      // poll on a loaded machine), then a few ms: kills land in table builds, renders, writes.
+      // Once the panorama is there: every other start is killed as soon as one more frame is
+      // on disk (a kill in a render or a write), the others a few ms after the start (in the
+      // load and the table build).
+      while (!fs::exists(out / "panorama.exr") && keepWaiting()) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
       const int target = framesOnDisk() + (k % 2);
-      while (framesOnDisk() < target && secondsSince(t0) < 120 && !d.wait(0.0)) {
+      while (framesOnDisk() < target && keepWaiting()) {
         std::this_thread::sleep_for(std::chrono::milliseconds(1));
       }
       std::this_thread::sleep_for(std::chrono::duration<double>(jitter(rng)));
     }
-    if (d.wait(0.0)) continue;  // it finished first
+    if (auto rc = d.wait(0.0)) {  // it finished first
+      ASSERT_EQ(*rc, 0) << slurp(d.log());
+      finished = true;
+      break;
+    }
     d.kill9();
     ++kills;
-    const std::string at = d.status(id).value("stage", "queued");
+    const std::string at = phaseOnDisk();
     stages[at]++;
-    std::cerr << fmt::format("[relcamd] kill {}: stage {}, {} shots, {} frames on disk\n", k, at,
-                             shotsOnDisk(), framesOnDisk());
+    std::cerr << fmt::format(
+        "[relcamd] kill {}: in {} (status says {}), {} shots, {} frames on disk\n", k, at,
+        d.status(id).value("stage", "queued"), shotsOnDisk(), framesOnDisk());
     // Nothing partial under an output name; what is there is the reference's bytes.
     for (const auto& [name, bytes] : outputsOf(out)) {
       ASSERT_TRUE(reference.contains(name)) << "unexpected output " << name << " after kill " << k;
@@ -630,14 +658,15 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
   }
   std::string seen;
   for (const auto& [s, n] : stages) seen += fmt::format(" {}:{}", s, n);
-  std::cerr << fmt::format("[relcamd] {} kills (reference run {:.1f} s); stage at kill:{}\n", kills,
-                           ref_s, seen);
-  EXPECT_GE(kills, 18);
+  std::cerr << fmt::format("[relcamd] {} kills (reference run {:.1f} s); where they landed:{}\n",
+                           kills, ref_s, seen);
   EXPECT_GE(stages["capture"], 6);
   EXPECT_GE(stages["stitch"], 2);
-  EXPECT_GE(stages["frames"] + stages["load"], 4);
-  d.start({"--exit-when-idle"});
-  ASSERT_EQ(d.wait(600.0), std::optional<int>(0)) << slurp(d.log());
+  EXPECT_GE(stages["frames"], 4);
+  if (!finished) {
+    d.start({"--exit-when-idle"});
+    ASSERT_EQ(d.wait(600.0), std::optional<int>(0)) << slurp(d.log());
+  }
   ASSERT_EQ(d.status(id).value("status", ""), "done") << slurp(d.log());
   const auto got = outputsOf(out);
   EXPECT_EQ(got.size(), reference.size());

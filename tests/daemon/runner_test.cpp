@@ -2,6 +2,7 @@
 // bytes as an uninterrupted one; tables come back from the cache unchanged.
 #include "relcam/daemon/runner.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -217,6 +218,137 @@ TEST(StagedRunner, CaptureStitchRenderResumesByteIdentical) {
   EXPECT_EQ(again->shots_captured, 0);
   EXPECT_FALSE(again->stitched_now);
   EXPECT_EQ(again->resumed_from, 3);
+  if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+}
+
+/// Device faults mid-job, staged by the simulated rig's fault schedule (docs/rig.md): with
+/// capture.device_wait_s the job waits them out (head parked, stage "waiting") and completes;
+/// a device that does not come back in time fails the job with the shot and the cause, the
+/// shots taken are kept, and once the device is back the same job resumes there. Every way, the
+/// images and the stitched panorama are the bytes of a run without faults.
+TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("relcam-staged-fault-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::string text = test::writeCaptureJob(dir, "fault", 2, 256);
+  text.replace(text.find("plan: full"), 10, "plan: region:-60:60:-20:20");
+  const std::string rig = slurp(dir / "rig.yaml");
+  auto withFaults = [&](const std::string& mount_faults, const std::string& camera_faults) {
+    std::string r = rig;
+    auto insertAfter = [&](const std::string& key, const std::string& what) {
+      const auto at = r.find(key);
+      ASSERT_NE(at, std::string::npos) << key;
+      const auto eol = r.find('\n', at);
+      r.insert(eol + 1, what);
+    };
+    insertAfter("    seed:", mount_faults);
+    insertAfter("    frame_interval_ms:", camera_faults);
+    r.insert(0, "# faults staged by DeviceFaultsAreWaitedOutOrFailAndResume\n");
+    return r;
+  };
+  std::ofstream(dir / "rig-flaky.yaml")
+      << withFaults("    faults: [{at_move: 9, fault: unplug, for_s: 30, power_cycled: true}]\n",
+                    "    faults: [{at_capture: 2, fault: unplug, for_s: 120}]\n");
+  std::ofstream(dir / "rig-gone.yaml")
+      << withFaults("", "    faults: [{at_capture: 3, fault: unplug}]\n");
+  Roots roots;
+  roots.inputs = {dir, fs::path(RELCAM_SOURCE_DIR) / "data"};
+  roots = *roots.resolved();
+  auto jobWith = [&](const std::string& rig_file, double wait_s) {
+    std::string t = text;
+    t.replace(t.find("rig: rig.yaml"), 13,
+              fmt::format("rig: {}\n  device_wait_s: {}", rig_file, wait_s));
+    auto job = parseJob(t, (dir / "fault.yaml").string(), roots, JobLimits{});
+    EXPECT_TRUE(job) << job.error().describe();
+    return job;
+  };
+  struct Seen {
+    std::vector<std::string> stages, log;
+  };
+  auto run = [&](const Job& job, const std::string& out, Seen& seen) {
+    RunOptions o;
+    o.out_dir = dir / out;
+    o.table_cache = dir / "cache";
+    o.threads = 2;
+    o.progress = [&](const Progress& p) {
+      if (seen.stages.empty() || seen.stages.back() != p.stage) seen.stages.push_back(p.stage);
+    };
+    o.log = [&](std::string_view line) { seen.log.emplace_back(line); };
+    return runJob(job, o);
+  };
+  auto logHas = [](const Seen& seen, std::string_view what) {
+    return std::any_of(seen.log.begin(), seen.log.end(),
+                       [&](const std::string& l) { return l.find(what) != std::string::npos; });
+  };
+  auto sameBytes = [&](const std::string& a, const std::string& b) {
+    EXPECT_TRUE(slurp(dir / a / "panorama.exr") == slurp(dir / b / "panorama.exr"))
+        << b << "/panorama.exr differs from " << a;
+    int images = 0;
+    for (const auto& e : fs::directory_iterator(dir / a / "capture")) {
+      if (e.path().extension() != ".png") continue;
+      ++images;
+      EXPECT_TRUE(slurp(e.path()) == slurp(dir / b / "capture" / e.path().filename()))
+          << b << ": " << e.path().filename();
+    }
+    EXPECT_GE(images, 5);
+  };
+
+  auto plain = jobWith("rig.yaml", 0);
+  ASSERT_TRUE(plain);
+  Seen ref_seen;
+  auto ref = run(*plain, "ref", ref_seen);
+  ASSERT_TRUE(ref && ref->completed) << (ref ? "" : ref.error().describe());
+
+  // Camera cable out for 120 s at its 2nd frame, controller unplugged and power cycled for 30 s
+  // at its 9th move: both waited out within 600 s.
+  auto flaky = jobWith("rig-flaky.yaml", 600);
+  ASSERT_TRUE(flaky);
+  Seen flaky_seen;
+  auto waited = run(*flaky, "flaky", flaky_seen);
+  ASSERT_TRUE(waited) << waited.error().describe();
+  ASSERT_TRUE(waited->completed);
+  EXPECT_EQ(std::count(flaky_seen.stages.begin(), flaky_seen.stages.end(), "waiting"), 2);
+  EXPECT_TRUE(logHas(flaky_seen, "waiting up to 600 s for the device to come back (head parked)"));
+  EXPECT_TRUE(logHas(flaky_seen, "the device is back"));
+  EXPECT_TRUE(logHas(flaky_seen, "2 device faults waited out"));
+  EXPECT_EQ(waited->shots_captured, ref->shots_captured);
+  sameBytes("ref", "flaky");
+
+  // The camera never comes back within 30 s: the job fails clearly, the two shots stay.
+  auto gone = jobWith("rig-gone.yaml", 30);
+  ASSERT_TRUE(gone);
+  Seen gone_seen;
+  auto failed = run(*gone, "gone", gone_seen);
+  ASSERT_FALSE(failed);
+  const std::string why = failed.error().describe();
+  EXPECT_NE(why.find("shot 2 (yaw"), std::string::npos) << why;
+  EXPECT_NE(why.find("unplugged"), std::string::npos) << why;
+  EXPECT_NE(why.find("30 s waiting for the device to come back"), std::string::npos) << why;
+  EXPECT_NE(why.find("keeps every shot taken; the rig is parked"), std::string::npos) << why;
+  EXPECT_FALSE(logHas(gone_seen, "parking failed")) << "the mount was there to park";
+  EXPECT_FALSE(fs::exists(dir / "gone/panorama.exr"));
+  EXPECT_EQ(std::count_if(fs::directory_iterator(dir / "gone/capture"), fs::directory_iterator(),
+                          [](const auto& e) { return e.path().extension() == ".png"; }),
+            2);
+
+  // The cable is back (the fault taken out of the rig config): the same job resumes at shot 2.
+  std::ofstream(dir / "rig-gone.yaml", std::ios::trunc) << rig;
+  Seen back_seen;
+  auto resumed = run(*gone, "gone", back_seen);
+  ASSERT_TRUE(resumed) << resumed.error().describe();
+  ASSERT_TRUE(resumed->completed);
+  EXPECT_EQ(resumed->shots_skipped, 2);
+  EXPECT_EQ(resumed->shots_captured, ref->shots_captured - 2);
+  sameBytes("ref", "gone");
+
+  // The wait is bounded like every other number in a job.
+  std::string huge = text;
+  huge.replace(huge.find("rig: rig.yaml"), 13, "rig: rig.yaml\n  device_wait_s: 1e9");
+  auto refused = parseJob(huge, "fault.yaml", roots, JobLimits{});
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().describe().find("device_wait_s"), std::string::npos)
+      << refused.error().describe();
   if (!::testing::Test::HasFailure()) fs::remove_all(dir);
 }
 

@@ -476,6 +476,101 @@ TEST(CaptureSession, DeviceGoneForGoodFailsTheShotKeepsTheRestAndResumes) {
   EXPECT_TRUE(readCaptureSet(dir)->complete);
 }
 
+TEST(CaptureSession, ScheduledUnplugsAreWaitedOutAndTheSetIsTheSame) {
+  // Camera cable out at its 2nd capture request for 40 s, the controller unplugged (and power
+  // cycled) at the 7th move (shot 3's approach) for 25 s: with a 60 s device wait both are waited
+  // out, parked, and the set is byte-identical to a fault-free one (the one-sided approach makes
+  // the pose independent of the park in between).
+  const auto plan = smallPlan();
+  SimMountOptions mo;
+  mo.backlash_deg = 0.5;
+  mo.noise_deg = 0.05;
+  const auto base = tempDir();
+  struct Seen {
+    int waiting = 0, back = 0, parked = 0;
+    std::string message;
+  };
+  auto capture = [&](const fs::path& dir, bool faults, Clock::Duration wait, Seen& seen) {
+    Rig rig(mo);
+    if (faults) {
+      rig.camera.setFaults({{SimFault::Kind::kUnplug, 2, 1, 40s, false}});
+      rig.mount.setFaults({{SimFault::Kind::kUnplug, 7, 1, 25s, true}});
+    }
+    CaptureOptions o;
+    o.out_dir = dir;
+    o.approach_deg = 1.0;
+    o.device_wait = wait;
+    o.progress = [&](const CaptureProgress& p) {
+      if (p.event == CaptureProgress::Event::kWaiting) {
+        ++seen.waiting;
+        seen.message = p.message;
+      }
+      if (p.event == CaptureProgress::Event::kDeviceBack) ++seen.back;
+      if (p.event == CaptureProgress::Event::kParked && p.message.empty()) ++seen.parked;
+    };
+    CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+    auto r = s.run();
+    return std::make_pair(r ? Error{} : r.error(), s.summary());
+  };
+  Seen ref_seen, seen;
+  const auto [ref_err, ref] = capture(base / "ref", false, 0s, ref_seen);
+  ASSERT_TRUE(ref.complete) << ref_err.message;
+  ASSERT_GE(ref.total, 5u);
+  const auto [err, got] = capture(base / "faulty", true, 60s, seen);
+  ASSERT_TRUE(got.complete) << err.message;
+  EXPECT_EQ(got.device_waits, 2u);
+  EXPECT_EQ(seen.waiting, 2);
+  EXPECT_EQ(seen.back, 2);
+  EXPECT_EQ(seen.parked, ref_seen.parked + 1);  // the mount was gone at its wait: no park then
+  EXPECT_GE(got.budget.device_wait, 40s + 25s - 2 * 3s);  // the retries spent a few seconds
+  EXPECT_LE(got.budget.device_wait, 40s + 25s + 2s);
+  EXPECT_EQ(hashes(base / "faulty"), hashes(base / "ref"));
+
+  // A wait shorter than the outage: the run fails naming the shot, the cause and the wait,
+  // the head parked; every shot before stays, and a run without the fault resumes there.
+  Seen short_seen;
+  const auto [short_err, short_sum] = capture(base / "short", true, 20s, short_seen);
+  ASSERT_FALSE(short_sum.complete);
+  EXPECT_NE(short_err.message.find("unplugged"), std::string::npos) << short_err.message;
+  EXPECT_NE(short_err.message.find("20 s waiting for the device"), std::string::npos)
+      << short_err.message;
+  EXPECT_EQ(short_err.sys_errno, ENODEV);
+  EXPECT_EQ(short_seen.waiting, 1);
+  EXPECT_EQ(short_seen.back, 0);
+  const std::size_t kept = hashes(base / "short").size();
+  EXPECT_GE(kept, 1u);
+  EXPECT_LT(kept, plan.shots().size());
+  Seen resume_seen;
+  const auto [resume_err, resumed] = capture(base / "short", false, 0s, resume_seen);
+  ASSERT_TRUE(resumed.complete) << resume_err.message;
+  EXPECT_EQ(resumed.skipped, kept);
+  EXPECT_EQ(hashes(base / "short"), hashes(base / "ref"));
+}
+
+TEST(CaptureSession, ADeviceThatAnswersButNeverDeliversFailsAfterOneWait) {
+  // The camera opens but stalls on every capture: the wait ends at once (it answers), the
+  // shot gets max_attempts afresh, and then the run fails instead of waiting again.
+  const auto dir = tempDir();
+  Rig rig;
+  rig.camera.setFaults({{SimFault::Kind::kStall, 1, 1000, std::nullopt, false}});
+  CaptureOptions o;
+  o.out_dir = dir;
+  o.device_wait = 600s;
+  int waits = 0;
+  o.progress = [&](const CaptureProgress& p) {
+    if (p.event == CaptureProgress::Event::kWaiting) ++waits;
+  };
+  const auto plan = smallPlan();
+  CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+  auto r = s.run();
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().sys_errno, ETIMEDOUT);
+  EXPECT_NE(r.error().message.find("shot 0"), std::string::npos) << r.error().message;
+  EXPECT_EQ(waits, 1);
+  EXPECT_EQ(s.summary().device_waits, 1u);
+  EXPECT_LT(s.summary().budget.device_wait, 5s);
+}
+
 TEST(CaptureSession, CameraStallAndLatchedErrorsAreTransient) {
   const auto dir = tempDir();
   Rig rig;

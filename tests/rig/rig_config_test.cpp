@@ -3,6 +3,7 @@
 
 #include "relcam/rig/rig_config.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cerrno>
@@ -101,6 +102,55 @@ TEST(RigConfig, ExactPositionOfAnUnknownKey) {
   EXPECT_NE(r.error().message.find("inline.yaml:5:58: unknown key 'speed' in axis 'pan'"),
             std::string::npos)
       << r.error().message;
+}
+
+TEST(RigConfig, FaultSchedulesParseStrictlyAndStayOutOfTheRigsIdentity) {
+  const std::string mount_faults =
+      "    seed: 1\n    faults:\n      - {at_move: 30, fault: unplug, for_s: 20, power_cycled: "
+      "true}\n      - {at_move: 50, fault: timeout, count: 2}";
+  const std::string camera_faults =
+      "    frame_interval_ms: 33\n    faults:\n      - {at_capture: 12, fault: unplug}\n"
+      "      - {at_capture: 20, fault: stall, count: 3}";
+  std::string text = edited("    seed: 1", mount_faults);
+  const auto at = text.find("    frame_interval_ms: 33");
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, std::string_view("    frame_interval_ms: 33").size(), camera_faults);
+  auto c = parseRigConfig(text, "rig.yaml");
+  ASSERT_TRUE(c) << c.error().message;
+  ASSERT_EQ(c->sim_mount_faults.size(), 2u);
+  EXPECT_EQ(c->sim_mount_faults[0].kind, SimFault::Kind::kUnplug);
+  EXPECT_EQ(c->sim_mount_faults[0].at, 30);
+  EXPECT_EQ(c->sim_mount_faults[0].duration,
+            std::optional<Clock::Duration>(std::chrono::seconds(20)));
+  EXPECT_TRUE(c->sim_mount_faults[0].power_cycled);
+  EXPECT_EQ(c->sim_mount_faults[1].kind, SimFault::Kind::kTimeout);
+  EXPECT_EQ(c->sim_mount_faults[1].count, 2);
+  ASSERT_EQ(c->sim_camera_faults.size(), 2u);
+  EXPECT_FALSE(c->sim_camera_faults[0].duration);  // never comes back
+  EXPECT_EQ(c->sim_camera_faults[1].kind, SimFault::Kind::kStall);
+  EXPECT_EQ(c->sim_camera_faults[1].count, 3);
+  auto plain = parseRigConfig(simText(), "rig.yaml");
+  ASSERT_TRUE(plain);
+  EXPECT_EQ(c->toJson(), plain->toJson());  // a set resumes once the fault is taken out
+
+  auto bad = [&](std::string_view fault_line, std::string_view what) {
+    expectConfigError(
+        edited("    seed: 1", fmt::format("    seed: 1\n    faults:\n      - {}", fault_line)),
+        "rig.yaml:17:", what);
+  };
+  bad("{at_move: 0, fault: unplug}", "outside [1, 1000000]");
+  bad("{at_move: 3, fault: stall}", "fault 'stall': unplug or timeout");
+  bad("{at_capture: 3, fault: unplug}", "missing key 'at_move'");
+  bad("{at_move: 3, fault: unplug, for_s: -1}", "for_s = -1 is outside");
+  bad("{at_move: 3, fault: unplug, for_s: .nan}", "not a finite number");
+  bad("{at_move: 3, fault: timeout, count: 0}", "outside [1, 1000]");
+  bad("{at_move: 3, fault: timeout, power_cycled: true}", "unknown key 'power_cycled'");
+  expectConfigError(edited("    seed: 1", "    seed: 1\n    faults: {at_move: 3}"),
+                    "rig.yaml:", "expected a list of faults");
+  expectConfigError(edited("    frame_interval_ms: 33",
+                           "    frame_interval_ms: 33\n    faults: [{at_capture: 2, fault: "
+                           "timeout}]"),
+                    "rig.yaml:", "fault 'timeout': unplug or stall");
 }
 
 TEST(RigConfig, HardwareRigBuildsWithoutItsDevices) {

@@ -4,7 +4,9 @@
 // move ended, write the image and its record atomically. Shots already in the set are skipped
 // (resume). A failed step is retried up to max_attempts times in all when the failure is an
 // I/O fault (kIo: unplugged, timeout, latched error flags, stalled camera), reconnecting the
-// device first; other errors (limits, configuration) fail at once. On any failure and on
+// device first; other errors (limits, configuration) fail at once. With device_wait, a fault
+// that outlasts those attempts parks the head and waits for the devices to answer again
+// (probing every retry_delay), once per shot, then tries the shot afresh. On any failure and on
 // stop the head is parked (best effort) before run() returns; an emergency stop is not parked.
 
 #include <atomic>
@@ -24,7 +26,17 @@
 namespace relcam::rig {
 
 struct CaptureProgress {
-  enum class Event { kSkipped, kMoving, kCapturing, kWritten, kRetry, kParked, kFailed };
+  enum class Event {
+    kSkipped,
+    kMoving,
+    kCapturing,
+    kWritten,
+    kRetry,
+    kParked,
+    kFailed,
+    kWaiting,     ///< waiting for a device to come back (message: the fault)
+    kDeviceBack,  ///< the devices answer again; the shot is tried afresh
+  };
   Event event = Event::kMoving;
   std::size_t shot = 0;   ///< plan index
   std::size_t done = 0;   ///< shots in the set
@@ -39,6 +51,7 @@ struct CaptureBudget {
   Clock::Duration capture{0};  ///< waiting for and reading the frame
   Clock::Duration write{0};    ///< encoding and writing image and record
   Clock::Duration retry_wait{0};
+  Clock::Duration device_wait{0};  ///< waiting for an unplugged device to return
   /// Real (steady_clock) time of this process in capture (the simulator renders here) and in
   /// write (PNG encoding, SHA-256, atomic writes): what the host adds to a real rig's time.
   std::chrono::nanoseconds host_capture{0};
@@ -50,6 +63,7 @@ struct CaptureSummary {
   std::size_t captured = 0;  ///< this run
   std::size_t skipped = 0;   ///< already in the set (resume)
   std::size_t retries = 0;
+  std::size_t device_waits = 0;  ///< faults waited out (the device came back)
   bool complete = false;
   CaptureSetWriter::ResumeReport resume;
   CaptureBudget budget;
@@ -60,6 +74,10 @@ struct CaptureOptions {
   bool resume = true;    ///< continue a set in out_dir made with the same rig, camera and plan
   int max_attempts = 3;  ///< per shot, first try included
   Clock::Duration retry_delay = std::chrono::seconds(1);
+  /// > 0: a fault that outlasts max_attempts parks the head and waits up to this long for the
+  /// mount and the camera to answer again (an unplugged cable put back), then retries the shot
+  /// with max_attempts afresh; once per shot. 0: such a fault fails the run at once.
+  Clock::Duration device_wait{0};
   bool park_when_done = true;
   /// > 0: every shot is approached from the same side, through a pre-position this many degrees
   /// below the target on pan and tilt (above it where below would leave the soft limits), so
@@ -90,6 +108,8 @@ class CaptureSession {
  private:
   void report(CaptureProgress::Event e, std::size_t shot, int attempt, std::string message = {});
   void parkQuietly();
+  /// Parks and probes the devices every retry_delay until they answer or device_wait is over.
+  bool waitForDevices(std::size_t shot, int attempt, const Error& fault);
 
   Mount& mount_;
   Camera& camera_;

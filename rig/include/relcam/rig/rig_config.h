@@ -31,6 +31,10 @@ struct RigConfig {
   bool maestro_model_set = false;
   ServoMountConfig mount;
   SimMountOptions sim_mount;
+  /// mount.sim.faults, camera.sim.faults: injected device faults (sim drivers only; not part of
+  /// toJson(), so a capture resumes once the fault is taken out of the config).
+  std::vector<SimFault> sim_mount_faults;
+  std::vector<SimFault> sim_camera_faults;
   /// mount.approach_deg: one-sided approach of every shot (CaptureOptions::approach_deg).
   double approach_deg = 0.0;
 

@@ -15,6 +15,7 @@
 
 #include "relcam/rig/camera.h"
 #include "relcam/rig/mount.h"
+#include "relcam/rig/sim_faults.h"
 
 namespace relcam::rig {
 
@@ -59,6 +60,8 @@ class SimCamera final : public Camera {
   void replug();
   /// The next `n` captures stall until their timeout.
   void stallNext(int n);
+  /// Faults fired by capture request number (sim_faults.h; camera.sim.faults).
+  void setFaults(std::vector<SimFault> faults);
   [[nodiscard]] int opens() const { return opens_; }
 
  private:
@@ -72,6 +75,10 @@ class SimCamera final : public Camera {
   bool plugged_ = true;
   int stall_ = 0;
   int opens_ = 0;
+  std::vector<SimFault> faults_;
+  int captures_ = 0;                           ///< capture requests so far
+  std::optional<Clock::TimePoint> replug_at_;  ///< a scheduled unplug ends here
+  void replugIfDueLocked();
   std::uint64_t sequence_ = 0;
   Clock::TimePoint stream_start_{};
 };

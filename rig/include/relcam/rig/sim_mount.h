@@ -12,6 +12,7 @@
 
 #include "relcam/rig/fake_maestro.h"
 #include "relcam/rig/servo_mount.h"
+#include "relcam/rig/sim_faults.h"
 
 namespace relcam::rig {
 
@@ -28,9 +29,9 @@ class SimMount final : public Mount {
   SimMount(Clock& clock, ServoMountConfig config, SimMountOptions options);
 
   [[nodiscard]] std::string_view driver() const override { return "sim"; }
-  Expected<void> connect() override { return mount_.connect(); }
+  Expected<void> connect() override;
   Expected<MountPose> moveTo(const MountPose& target) override;
-  Expected<MountStatus> status() override { return mount_.status(); }
+  Expected<MountStatus> status() override;
   Expected<MountPose> park() override;
   Expected<MountPose> home() override;
   void emergencyStop() override { mount_.emergencyStop(); }
@@ -41,10 +42,15 @@ class SimMount final : public Mount {
   [[nodiscard]] MountPose truePose() const;
   [[nodiscard]] FakeMaestro& device() { return *device_; }
   [[nodiscard]] ServoMount& servoMount() { return mount_; }
+  /// Faults fired by move number, the approach move included (sim_faults.h; mount.sim.faults).
+  void setFaults(std::vector<SimFault> faults);
 
  private:
   void settleTruth(const MountPose& reported);
+  void fireFaults();
+  void replugIfDue();
 
+  Clock& clock_;
   SimMountOptions options_;
   std::unique_ptr<FakeMaestro> device_;
   ServoMount mount_;
@@ -53,6 +59,11 @@ class SimMount final : public Mount {
   MountPose last_;
   bool has_last_ = false;
   int dir_[3] = {0, 0, 0};
+  std::vector<SimFault> faults_;
+  int moves_ = 0;
+  bool unplugged_ = false;  ///< by a scheduled fault
+  bool power_cycled_ = false;
+  std::optional<Clock::TimePoint> replug_at_;
 };
 
 }  // namespace relcam::rig
