@@ -311,8 +311,10 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
     auto st = detail::preparePanorama(job_in, o,
                                       [&](const std::string& stage, int done, int total, double f) {
                                         if (!o.progress) return;
-                                        const double base = stage == "capture" ? 0.0 : w_capture;
-                                        const double w = stage == "capture" ? w_capture : w_stitch;
+                                        // "waiting": the capture, parked for a device.
+                                        const bool cap = stage == "capture" || stage == "waiting";
+                                        const double base = cap ? 0.0 : w_capture;
+                                        const double w = cap ? w_capture : w_stitch;
                                         o.progress(Progress{stage, done, total, base + w * f});
                                       });
     if (!st) return std::unexpected(st.error());

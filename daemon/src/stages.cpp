@@ -126,6 +126,12 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
       session->requestStop();
     }
   };
+  // Also polled while the capture waits for a device, when no progress comes.
+  co.should_stop = [&] {
+    if (!(o.should_stop && o.should_stop())) return false;
+    stop_requested.store(true);
+    return true;
+  };
   rig::CaptureSession s(*r->mount, *r->camera, *clock, *plan, co);
   session = &s;
   const auto t0 = SteadyClock::now();

@@ -23,6 +23,11 @@ void CaptureSession::parkQuietly() {
   report(CaptureProgress::Event::kParked, 0, 1, p ? std::string() : p.error().describe());
 }
 
+bool CaptureSession::stopRequested() {
+  if (!stop_.load() && options_.should_stop && options_.should_stop()) stop_.store(true);
+  return stop_.load();
+}
+
 bool CaptureSession::waitForDevices(std::size_t shot, int attempt, const Error& fault) {
   report(CaptureProgress::Event::kWaiting, shot, attempt, fault.describe());
   camera_.close();
@@ -32,7 +37,7 @@ bool CaptureSession::waitForDevices(std::size_t shot, int attempt, const Error& 
   const Clock::Duration poll =
       options_.retry_delay > Clock::Duration(0) ? options_.retry_delay : std::chrono::seconds(1);
   bool back = false;
-  while (!stop_.load() && clock_.now() < deadline) {
+  while (!stopRequested() && clock_.now() < deadline) {
     clock_.sleepFor(std::min(poll, deadline - clock_.now()));
     // Both devices must answer: the mount by a status read (not only an open handle), the
     // camera by opening its stream.
@@ -76,7 +81,7 @@ Expected<CaptureSummary> CaptureSession::run() {
       report(CaptureProgress::Event::kSkipped, shot.index, 1);
       continue;
     }
-    if (stop_.load()) {
+    if (stopRequested()) {
       return failAndPark(Error{ErrorCode::kIo,
                                fmt::format("capture stopped before shot {} ({} of {} done)",
                                            shot.index, done_, summary_.total),

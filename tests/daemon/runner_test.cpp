@@ -265,6 +265,7 @@ TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
   };
   struct Seen {
     std::vector<std::string> stages, log;
+    double max_waiting_fraction = 0.0;  ///< of the whole job, while parked for a device
   };
   auto run = [&](const Job& job, const std::string& out, Seen& seen) {
     RunOptions o;
@@ -273,6 +274,8 @@ TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
     o.threads = 2;
     o.progress = [&](const Progress& p) {
       if (seen.stages.empty() || seen.stages.back() != p.stage) seen.stages.push_back(p.stage);
+      if (p.stage == "waiting")
+        seen.max_waiting_fraction = std::max(seen.max_waiting_fraction, p.fraction);
     };
     o.log = [&](std::string_view line) { seen.log.emplace_back(line); };
     return runJob(job, o);
@@ -309,6 +312,8 @@ TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
   ASSERT_TRUE(waited) << waited.error().describe();
   ASSERT_TRUE(waited->completed);
   EXPECT_EQ(std::count(flaky_seen.stages.begin(), flaky_seen.stages.end(), "waiting"), 2);
+  EXPECT_GT(flaky_seen.max_waiting_fraction, 0.0);
+  EXPECT_LT(flaky_seen.max_waiting_fraction, 0.35) << "a wait is progress within the capture";
   EXPECT_TRUE(logHas(flaky_seen, "waiting up to 600 s for the device to come back (head parked)"));
   EXPECT_TRUE(logHas(flaky_seen, "the device is back"));
   EXPECT_TRUE(logHas(flaky_seen, "2 device faults waited out"));
@@ -331,6 +336,22 @@ TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
   EXPECT_EQ(std::count_if(fs::directory_iterator(dir / "gone/capture"), fs::directory_iterator(),
                           [](const auto& e) { return e.path().extension() == ".png"; }),
             2);
+
+  // A stop (SIGTERM, cancel) while the capture waits ends the wait: the job stops, resumable.
+  auto gone_long = jobWith("rig-gone.yaml", 86400);
+  ASSERT_TRUE(gone_long);
+  Seen stop_seen;
+  RunOptions so;
+  so.out_dir = dir / "stopped";
+  so.threads = 2;
+  bool waiting = false;
+  so.progress = [&](const Progress& p) { waiting = waiting || p.stage == "waiting"; };
+  so.should_stop = [&] { return waiting; };
+  auto stopped = runJob(*gone_long, so);
+  ASSERT_TRUE(stopped) << stopped.error().describe();
+  EXPECT_TRUE(waiting);
+  EXPECT_FALSE(stopped->completed);
+  EXPECT_FALSE(fs::exists(dir / "stopped/panorama.exr"));
 
   // The cable is back (the fault taken out of the rig config): the same job resumes at shot 2.
   std::ofstream(dir / "rig-gone.yaml", std::ios::trunc) << rig;

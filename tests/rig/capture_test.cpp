@@ -571,6 +571,34 @@ TEST(CaptureSession, ADeviceThatAnswersButNeverDeliversFailsAfterOneWait) {
   EXPECT_LT(s.summary().budget.device_wait, 5s);
 }
 
+TEST(CaptureSession, AStopEndsAWaitForADevice) {
+  // No progress comes while waiting: should_stop is polled there, so SIGTERM does not have to
+  // wait out an hour's device_wait.
+  const auto dir = tempDir();
+  Rig rig;
+  rig.camera.setFaults({{SimFault::Kind::kUnplug, 2, 1, std::nullopt, false}});
+  CaptureOptions o;
+  o.out_dir = dir;
+  o.device_wait = 3600s;
+  int polls = 0;
+  bool waiting = false;
+  o.progress = [&](const CaptureProgress& p) {
+    if (p.event == CaptureProgress::Event::kWaiting) waiting = true;
+  };
+  o.should_stop = [&] { return waiting && ++polls >= 5; };
+  const auto plan = smallPlan();
+  CaptureSession s(rig.mount, rig.camera, rig.clock, plan, o);
+  auto r = s.run();
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().sys_errno, ECANCELED);
+  EXPECT_NE(r.error().message.find("stopped while waiting for a device at shot 1"),
+            std::string::npos)
+      << r.error().message;
+  EXPECT_EQ(polls, 5);
+  EXPECT_LT(s.summary().budget.device_wait, 10s);
+  EXPECT_EQ(hashes(dir).size(), 1u);
+}
+
 TEST(CaptureSession, CameraStallAndLatchedErrorsAreTransient) {
   const auto dir = tempDir();
   Rig rig;

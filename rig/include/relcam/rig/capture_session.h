@@ -85,6 +85,9 @@ struct CaptureOptions {
   /// shot before it (nor on where a resumed capture started). Rig config mount.approach_deg.
   double approach_deg = 0.0;
   std::function<void(const CaptureProgress&)> progress;
+  /// Polled between shots and while waiting for a device (where no progress is reported):
+  /// true stops the run as requestStop() does (the daemon's SIGTERM and cancel).
+  std::function<bool()> should_stop;
   /// Rig as configured (capture.json "rig").
   nlohmann::json rig_json = nlohmann::json::object();
   /// Ground truth for each shot (the simulator's true pose), written as "truth".
@@ -108,6 +111,8 @@ class CaptureSession {
  private:
   void report(CaptureProgress::Event e, std::size_t shot, int attempt, std::string message = {});
   void parkQuietly();
+  /// requestStop() or options.should_stop(); latches.
+  bool stopRequested();
   /// Parks and probes the devices every retry_delay until they answer or device_wait is over.
   bool waitForDevices(std::size_t shot, int attempt, const Error& fault);
 
