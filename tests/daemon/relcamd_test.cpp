@@ -538,7 +538,7 @@ TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
 // frame; every output (images, panorama, frames) equals the uninterrupted run's bytes, and no
 // partial file ever shows under an output name.
 TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentical) {
-  constexpr int kFrames = 30;
+  constexpr int kFrames = 60;
   auto outputsOf = [](const fs::path& out) {
     std::map<std::string, std::string> files;
     if (!fs::exists(out)) return files;
@@ -554,14 +554,27 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
     return files;
   };
   Relcamd ref(dir_ / "ref");
-  const std::string ref_text = relcam::test::writeCaptureJob(dir_ / "ref/in", "lab", kFrames, 256);
+  // 60 frames of 320 x 180 (the helper's are 48 x 27): the render stage must outlast a stall of
+  // this process on a loaded machine, or the job finishes before its render-stage kills (in CI
+  // 30 tiny frames, a table each, were all done within one such stall).
+  auto bigFrames = [](std::string text) {
+    const std::string from = "camera: {width: 48, height: 27,";
+    const auto at = text.find(from);
+    EXPECT_NE(at, std::string::npos);
+    if (at != std::string::npos) text.replace(at, from.size(), "camera: {width: 320, height: 180,");
+    return text;
+  };
+  const std::string ref_text =
+      bigFrames(relcam::test::writeCaptureJob(dir_ / "ref/in", "lab", kFrames, 256));
   std::ofstream(dir_ / "ref/in/lab.yaml") << ref_text;
   const std::string ref_id = ref.submit(dir_ / "ref/in/lab.yaml");
   ref.start({"--exit-when-idle"});
   const auto t_ref = Clock::now();
   ASSERT_EQ(ref.wait(600.0), std::optional<int>(0)) << slurp(ref.log());
   const double ref_s = secondsSince(t_ref);
-  ASSERT_EQ(ref.status(ref_id).value("status", ""), "done") << slurp(ref.log());
+  const auto ref_status = ref.status(ref_id);
+  ASSERT_EQ(ref_status.value("status", ""), "done") << slurp(ref.log());
+  if (getenv("RELCAM_TEST_VERBOSE")) std::cerr << slurp(ref.log()) << "\n";
   const auto reference = outputsOf(ref.state() / "output" / ref_id);
   std::size_t images = 0;
   for (const auto& [name, bytes] : reference) images += name.starts_with("capture/shot-") ? 1 : 0;
@@ -570,7 +583,8 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
   ASSERT_TRUE(reference.contains(fmt::format("frame_{:05d}.exr", kFrames - 1)));
 
   Relcamd d(dir_ / "crash");
-  const std::string text = relcam::test::writeCaptureJob(dir_ / "crash/in", "lab", kFrames, 256);
+  const std::string text =
+      bigFrames(relcam::test::writeCaptureJob(dir_ / "crash/in", "lab", kFrames, 256));
   std::ofstream(dir_ / "crash/in/lab.yaml") << text;
   const std::string id = d.submit(dir_ / "crash/in/lab.yaml");
   const fs::path out = d.state() / "output" / id;
