@@ -236,7 +236,10 @@ Expected<void> Service::spawnWorker() {
   posix_spawnattr_setpgroup(&attr, 0);
   posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETPGROUP);
   const std::string path = opts_.worker.string();
-  char* argv[] = {const_cast<char*>(path.c_str()), nullptr};
+  // Our pid, so that the worker can tell whether we died before it armed PDEATHSIG (worker.h).
+  std::string parent = std::to_string(::getpid());
+  char flag[] = "--parent";
+  char* argv[] = {const_cast<char*>(path.c_str()), flag, parent.data(), nullptr};
   pid_t pid = -1;
   const int rc = posix_spawn(&pid, path.c_str(), &fa, &attr, argv, environ);
   posix_spawn_file_actions_destroy(&fa);

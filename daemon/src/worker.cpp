@@ -36,7 +36,8 @@ class Worker {
       {
         std::unique_lock lock(mutex_);
         cv_.wait(lock, [this] { return eof_ || !queue_.empty(); });
-        if (queue_.empty()) break;
+        // After EOF nothing is started: relcamd is gone or closing.
+        if (eof_ || queue_.empty()) break;
         cmd = std::move(queue_.front());
         queue_.pop_front();
       }
@@ -78,7 +79,9 @@ class Worker {
         if (c == "stop") {
           stop_ = true;
         } else if (c == "run") {
+          // A stop applies to the run before it in the stream, never to a later one.
           std::lock_guard lock(mutex_);
+          stop_ = false;
           queue_.push_back(std::move(j));
           cv_.notify_one();
         }
@@ -92,7 +95,6 @@ class Worker {
 
   void runOne(const nlohmann::json& cmd) {
     const std::string id = cmd.value("id", "");
-    stop_ = false;
     auto failWith = [&](const Error& e) {
       emit({{"event", "end"},
             {"id", id},
@@ -179,9 +181,10 @@ class Worker {
 
 }  // namespace
 
-int workerMain(int in_fd, int out_fd) {
-  // Die with relcamd; if it is already gone, stop now.
-  const pid_t parent = ::getppid();
+int workerMain(int in_fd, int out_fd, pid_t parent) {
+  // Die with relcamd; if it is already gone, stop now. The pid comes from relcamd: read at
+  // entry, getppid() would already be the reaper's when relcamd died before we got here.
+  if (parent <= 0) parent = ::getppid();
   ::prctl(PR_SET_PDEATHSIG, SIGKILL);
   if (::getppid() != parent) return 1;
   ::signal(SIGPIPE, SIG_IGN);

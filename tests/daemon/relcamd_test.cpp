@@ -6,6 +6,7 @@
 #include <poll.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <sys/wait.h>
@@ -80,6 +81,7 @@ class Relcamd {
       if (!s.starts_with("NOTIFY_SOCKET=") && !s.starts_with("WATCHDOG_")) envs.push_back(s);
     }
     envs.insert(envs.end(), env.begin(), env.end());
+    envs.push_back(tag());
     std::vector<char*> envp;
     for (auto& e : envs) envp.push_back(e.data());
     envp.push_back(nullptr);
@@ -107,27 +109,41 @@ class Relcamd {
     } while (secondsSince(t0) < timeout_s);
     return std::nullopt;
   }
-  void kill9() {
+  /// SIGKILL to relcamd; then waits (up to 5 s) for every process it left (its worker dies
+  /// with it, PR_SET_PDEATHSIG) and returns those still alive: none, or an orphan.
+  std::set<int> kill9() {
     // Never kill(-1) or kill(0): only the relcamd this object started and has not reaped.
-    if (pid_ <= 0) return;
-    // The worker is relcamd's child and dies with it (PR_SET_PDEATHSIG): wait until it has.
-    const std::set<int> workers = workerPids();
+    if (pid_ <= 0) return {};
     ::kill(pid_, SIGKILL);
     ::waitpid(pid_, nullptr, 0);
     pid_ = -1;
-    for (int w : workers) {
-      for (int i = 0; i < 500 && alive(w); ++i)
-        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    std::set<int> left = survivors();
+    for (int i = 0; i < 2500 && !left.empty(); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      left = survivors();
     }
+    return left;
   }
-  std::set<int> workerPids() const {
+  /// Live processes started by this object's relcamds, found by the tag each start puts in
+  /// their environment (a worker inherits it, an orphaned one too).
+  std::set<int> survivors() const {
     std::set<int> out;
-    const std::string text = slurp(log()), key = "started (pid ";
-    for (auto at = text.find(key); at != std::string::npos; at = text.find(key, at + 1)) {
-      out.insert(std::atoi(text.c_str() + at + key.size()));
+    const std::string tag = this->tag();
+    for (const auto& e : fs::directory_iterator("/proc")) {
+      const std::string name = e.path().filename().string();
+      if (name.empty() || name.find_first_not_of("0123456789") != std::string::npos) continue;
+      const int pid = std::atoi(name.c_str());
+      if (pid == pid_ || !alive(pid)) continue;
+      const std::string env = slurp(e.path() / "environ");
+      for (std::size_t at = 0; at < env.size();) {
+        const std::size_t end = std::min(env.find('\0', at), env.size());
+        if (env.compare(at, end - at, tag) == 0) out.insert(pid);
+        at = end + 1;
+      }
     }
     return out;
   }
+  std::string tag() const { return "RELCAM_TEST_TAG=" + dir_.string(); }
   static bool alive(int pid) {
     std::ifstream stat(fmt::format("/proc/{}/stat", pid));
     std::string s;
@@ -491,7 +507,8 @@ TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
     }
     std::this_thread::sleep_for(std::chrono::duration<double>(extra(rng)));
     if (d.wait(0.0)) continue;  // it finished first: nothing left to kill
-    d.kill9();
+    const auto orphans = d.kill9();
+    ASSERT_TRUE(orphans.empty()) << "pid " << *orphans.begin() << " outlived relcamd, kill " << k;
     ++kills;
     auto st = d.status(id);
     stages[st.value("stage", "queued")]++;
@@ -652,7 +669,8 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
       finished = true;
       break;
     }
-    d.kill9();
+    const auto orphans = d.kill9();
+    ASSERT_TRUE(orphans.empty()) << "pid " << *orphans.begin() << " outlived relcamd, kill " << k;
     ++kills;
     const std::string at = phaseOnDisk();
     stages[at]++;
@@ -688,6 +706,91 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
     ASSERT_TRUE(got.contains(name)) << name;
     EXPECT_TRUE(got.at(name) == bytes) << name << " differs from the uninterrupted run";
   }
+}
+
+// relcamd killed between spawning its worker and the worker's first instruction. The worker
+// used to take getppid() at entry as relcamd's pid: by then it was the reaper's, the
+// PDEATHSIG check passed, and the run relcamd had queued was started after EOF, so an orphan
+// rendered the job beside the next relcamd's worker (CI's SIGKILL test saw frames appear
+// between kills). Now relcamd passes its pid and a run queued at EOF is never started.
+TEST_F(RelcamdTest, AWorkerWhoseRelcamdDiedAtItsSpawnNeverRunsTheJob) {
+  // Orphans come to this process, so that it can reap them and read how they ended.
+  ASSERT_EQ(::prctl(PR_SET_CHILD_SUBREAPER, 1), 0);
+  const fs::path job = writeJob("orphan", smallJob("orphan", 40));
+  const fs::path out = dir_ / "out";
+  const nlohmann::json run = {{"cmd", "run"},
+                              {"id", "orphan"},
+                              {"job_file", job.string()},
+                              {"out_dir", out.string()},
+                              {"cache", (dir_ / "cache").string()},
+                              {"threads", 1},
+                              {"inputs", {(fs::path(RELCAM_SOURCE_DIR) / "data").string()}},
+                              {"limits", nlohmann::json::object()}};
+  std::ofstream(dir_ / "commands") << run.dump() << "\n";
+  const std::string worker = std::string(RELCAM_BINARY_DIR) + "/relcam-worker";
+  auto spawnWorker = [&](pid_t parent, const fs::path& events) {
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 0, (dir_ / "commands").c_str(), O_RDONLY, 0);
+    posix_spawn_file_actions_addopen(&fa, 1, events.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    std::string pid = std::to_string(parent);
+    char flag[] = "--parent";
+    char* argv[] = {const_cast<char*>(worker.c_str()), flag, pid.data(), nullptr};
+    pid_t w = -1;
+    const int rc = posix_spawn(&w, worker.c_str(), &fa, nullptr, argv, environ);
+    posix_spawn_file_actions_destroy(&fa);
+    return rc == 0 ? w : pid_t(-1);
+  };
+  for (int trial = 0; trial < 3; ++trial) {
+    const fs::path events = dir_ / fmt::format("events-{}", trial);
+    int fds[2];
+    ASSERT_EQ(::pipe(fds), 0);
+    const pid_t relcamd = ::fork();
+    ASSERT_GE(relcamd, 0);
+    if (relcamd == 0) {
+      // The "relcamd": starts its worker with its own pid and dies at once.
+      const pid_t w = spawnWorker(::getpid(), events);
+      (void)!::write(fds[1], &w, sizeof w);
+      ::_exit(0);
+    }
+    ::close(fds[1]);
+    pid_t w = -1;
+    ASSERT_EQ(::read(fds[0], &w, sizeof w), ssize_t(sizeof w));
+    ::close(fds[0]);
+    ASSERT_EQ(::waitpid(relcamd, nullptr, 0), relcamd);
+    ASSERT_GT(w, 0) << "cannot start " << worker;
+    int st = 0;
+    const auto t0 = Clock::now();
+    pid_t r = 0;
+    while ((r = ::waitpid(w, &st, WNOHANG)) == 0 && secondsSince(t0) < 60) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    if (r == 0) {
+      ::kill(w, SIGKILL);
+      ::waitpid(w, &st, 0);
+      FAIL() << "the orphaned worker was still running after 60 s: " << slurp(events);
+    }
+    // It stopped at its parent check (exit 1), or its PDEATHSIG fired (the parent was still
+    // there at the check): either way before it read a command.
+    EXPECT_TRUE((WIFEXITED(st) && WEXITSTATUS(st) == 1) ||
+                (WIFSIGNALED(st) && WTERMSIG(st) == SIGKILL))
+        << "status " << st;
+    EXPECT_EQ(slurp(events).find("\"end\""), std::string::npos) << slurp(events);
+    EXPECT_FALSE(fs::exists(out / ".checkpoint.json"));
+  }
+  // A worker whose relcamd lives but closes its pipe right after a run: it exits, and never
+  // renders the job to its end (a queued run is not started after EOF; one already started
+  // stops at its first check).
+  const fs::path events = dir_ / "events-eof";
+  const pid_t w = spawnWorker(::getpid(), events);
+  ASSERT_GT(w, 0);
+  int st = 0;
+  ASSERT_EQ(::waitpid(w, &st, 0), w);
+  EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << "status " << st;
+  EXPECT_EQ(slurp(events).find("\"status\":\"done\""), std::string::npos) << slurp(events);
+  auto cp = nlohmann::json::parse(slurp(out / ".checkpoint.json"), nullptr, false);
+  EXPECT_LT(cp.is_discarded() ? 0 : cp.value("frames_done", 0), 40);
+  ::prctl(PR_SET_CHILD_SUBREAPER, 0);
 }
 
 }  // namespace

@@ -17,11 +17,20 @@
 //     {"event":"log","id":ID,"msg":TEXT}
 //     {"event":"end","id":ID,"status":"done"|"stopped"|"failed","result":{...},
 //      "error":{"code":C,"message":M,"errno":E}}
-// EOF on stdin: stop and exit.
+// EOF on stdin: stop and exit; a run still queued at EOF is never started (no one would read
+// its events, and a restarted relcamd runs the job itself).
+//
+// relcamd starts it as `relcam-worker --parent PID`. The worker checks, after arming
+// PR_SET_PDEATHSIG, that PID is still its parent: a relcamd killed between the spawn and that
+// check would otherwise leave an orphan running the job beside the next relcamd's worker.
+
+#include <sys/types.h>
 
 namespace relcam::daemon {
 
-/// The worker's main loop on the given descriptors. Returns the exit code.
-int workerMain(int in_fd, int out_fd);
+/// The worker's main loop on the given descriptors. `parent` is relcamd's pid; 0 takes the
+/// parent found at entry (a worker started by hand). Returns the exit code: 1 when the parent
+/// is already gone.
+int workerMain(int in_fd, int out_fd, pid_t parent = 0);
 
 }  // namespace relcam::daemon
