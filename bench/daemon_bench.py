@@ -133,7 +133,7 @@ def main():
         os.makedirs(a.out, exist_ok=True)
         with open(os.path.join(a.out, "daemon.json"), "w") as f:
             json.dump(res, f, indent=2)
-        cpu = open("/proc/cpuinfo").read().split("model name")[1].split("\n")[0].strip(": ")
+        cpu = open("/proc/cpuinfo").read().split("model name")[1].split("\n")[0].strip(" \t:")
         with open(os.path.join(a.out, "DAEMON.md"), "w") as f:
             f.write(f"""# relcamd overheads
 
