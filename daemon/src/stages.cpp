@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <chrono>
 #include <memory>
+#include <optional>
 #include <thread>
 
 #include "relcam/calib/calibration_file.h"
@@ -101,8 +102,10 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
   co.truth = r->truth();
   std::atomic<bool> stop_requested{false};
   rig::CaptureSession* session = nullptr;
+  std::optional<std::string> last_park;  // the last park's error ("" when it parked)
   co.progress = [&](const rig::CaptureProgress& p) {
     using E = rig::CaptureProgress::Event;
+    if (p.event == E::kParked) last_park = p.message;
     if (p.event == E::kWritten || p.event == E::kSkipped) {
       report("capture", int(p.done), int(p.total), p.total ? double(p.done) / double(p.total) : 1);
     } else if (p.event == E::kRetry && o.log) {
@@ -151,18 +154,21 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
       return {};
     }
     Error e = sum.error();
-    e.message = fmt::format(
-        "capture: {} (the capture set in {} keeps every shot taken; the rig "
-        "is parked)",
-        e.message, dir.string());
+    // Say where the head is only when the last park said so: a mount that is gone cannot park.
+    const std::string head = !last_park           ? ""
+                             : last_park->empty() ? "; the rig is parked"
+                                                  : "; the head could not be parked";
+    e.message = fmt::format("capture: {} (the capture set in {} keeps every shot taken{})",
+                            e.message, dir.string(), head);
     return std::unexpected(std::move(e));
   }
   if (auto g = r->writeGroundTruth(dir); !g) return std::unexpected(g.error());
   if (o.log) {
     o.log(
         fmt::format("capture: {} shots ({} now, {} already there, {} retries, {} device "
-                    "faults waited out)",
-                    got.total, got.captured, got.skipped, got.retries, got.device_waits));
+                    "fault{} waited out)",
+                    got.total, got.captured, got.skipped, got.retries, got.device_waits,
+                    got.device_waits == 1 ? "" : "s"));
   }
   return {};
 }

@@ -103,7 +103,7 @@ Expected<std::vector<SimFault>> parseFaults(const Node& n, bool camera) {
   for (const Node& fn : n.children()) {
     RELCAM_TRY(m, MapReader::of(fn, what + " entry"));
     SimFault f;
-    RELCAM_TRY(at, m.requiredInteger(at_key, 1, 1'000'000));
+    RELCAM_TRY(at, m.requiredInteger(at_key, 0, 1'000'000));
     RELCAM_TRY(kind, m.required<std::string>("fault"));
     const std::string other = camera ? "stall" : "timeout";
     if (kind == "unplug") {
@@ -115,6 +115,11 @@ Expected<std::vector<SimFault>> parseFaults(const Node& n, bool camera) {
           fn.find("fault")->error(fmt::format("fault '{}': unplug or {}", kind, other)));
     }
     f.at = static_cast<int>(at);
+    if (f.at == 0 && f.kind != SimFault::Kind::kUnplug) {
+      return std::unexpected(fn.find(at_key)->error(fmt::format(
+          "{} = 0 (before the first {}) is for an unplug only: a {} needs a device to talk to",
+          at_key, camera ? "capture" : "move", kind)));
+    }
     if (f.kind == SimFault::Kind::kUnplug) {
       if (const Node* dn = fn.find("for_s")) {
         RELCAM_TRY(d, m.required<double>("for_s"));

@@ -60,6 +60,14 @@ SimCamera::SimCamera(Clock& clock, SimCameraOptions options, Environment environ
 void SimCamera::setFaults(std::vector<SimFault> faults) {
   std::scoped_lock lock(mutex_);
   faults_ = std::move(faults);
+  // at_capture 0: the camera is not plugged in when the rig is built.
+  for (const SimFault& f : faultsAt(faults_, 0)) {
+    if (f.kind != SimFault::Kind::kUnplug) continue;
+    plugged_ = false;
+    open_ = false;
+    replug_at_.reset();
+    if (f.duration) replug_at_ = clock_.now() + *f.duration;
+  }
 }
 
 void SimCamera::replugIfDueLocked() {

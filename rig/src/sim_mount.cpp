@@ -59,8 +59,13 @@ void SimMount::settleTruth(const MountPose& reported) {
 }
 
 void SimMount::setFaults(std::vector<SimFault> faults) {
-  std::scoped_lock lock(mutex_);
-  faults_ = std::move(faults);
+  std::vector<SimFault> now;
+  {
+    std::scoped_lock lock(mutex_);
+    faults_ = std::move(faults);
+    now = faultsAt(faults_, 0);
+  }
+  applyFaults(now);  // at_move 0: the controller is not plugged in when the rig is built
 }
 
 void SimMount::fireFaults() {
@@ -69,6 +74,10 @@ void SimMount::fireFaults() {
     std::scoped_lock lock(mutex_);
     due = faultsAt(faults_, ++moves_);
   }
+  applyFaults(due);
+}
+
+void SimMount::applyFaults(const std::vector<SimFault>& due) {
   for (const SimFault& f : due) {
     if (f.kind == SimFault::Kind::kTimeout) {
       device_->failNextTransfers(f.count);

@@ -252,6 +252,9 @@ TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
                     "    faults: [{at_capture: 2, fault: unplug, for_s: 120}]\n");
   std::ofstream(dir / "rig-gone.yaml")
       << withFaults("", "    faults: [{at_capture: 3, fault: unplug}]\n");
+  std::ofstream(dir / "rig-absent.yaml")
+      << withFaults("    faults: [{at_move: 0, fault: unplug, for_s: 20}]\n",
+                    "    faults: [{at_capture: 0, fault: unplug, for_s: 45}]\n");
   Roots roots;
   roots.inputs = {dir, fs::path(RELCAM_SOURCE_DIR) / "data"};
   roots = *roots.resolved();
@@ -319,6 +322,33 @@ TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
   EXPECT_TRUE(logHas(flaky_seen, "2 device faults waited out"));
   EXPECT_EQ(waited->shots_captured, ref->shots_captured);
   sameBytes("ref", "flaky");
+
+  // Neither device is plugged in when the job starts (the controller comes 20 s later, the
+  // camera 45 s): one wait, from the first shot, and the same bytes.
+  auto absent = jobWith("rig-absent.yaml", 600);
+  ASSERT_TRUE(absent);
+  Seen absent_seen;
+  auto late = run(*absent, "absent", absent_seen);
+  ASSERT_TRUE(late) << late.error().describe();
+  ASSERT_TRUE(late->completed);
+  EXPECT_EQ(std::count(absent_seen.stages.begin(), absent_seen.stages.end(), "waiting"), 1);
+  EXPECT_TRUE(logHas(absent_seen, "1 device fault waited out"));
+  sameBytes("ref", "absent");
+  // Without a wait, the same start fails at shot 0, naming the missing device; nothing is
+  // written but the empty capture set, and the job runs once the devices are there.
+  auto no_wait = jobWith("rig-absent.yaml", 0);
+  ASSERT_TRUE(no_wait);
+  Seen no_wait_seen;
+  auto no_devices = run(*no_wait, "absent-no-wait", no_wait_seen);
+  ASSERT_FALSE(no_devices);
+  const std::string absent_why = no_devices.error().describe();
+  EXPECT_NE(absent_why.find("shot 0 (yaw"), std::string::npos) << absent_why;
+  EXPECT_NE(absent_why.find("is it plugged in?"), std::string::npos) << absent_why;
+  EXPECT_NE(absent_why.find("the head could not be parked"), std::string::npos) << absent_why;
+  EXPECT_EQ(std::count_if(fs::directory_iterator(dir / "absent-no-wait/capture"),
+                          fs::directory_iterator(),
+                          [](const auto& e) { return e.path().extension() == ".png"; }),
+            0);
 
   // The camera never comes back within 30 s: the job fails clearly, the two shots stay.
   auto gone = jobWith("rig-gone.yaml", 30);

@@ -138,7 +138,8 @@ TEST(RigConfig, FaultSchedulesParseStrictlyAndStayOutOfTheRigsIdentity) {
         edited("    seed: 1", fmt::format("    seed: 1\n    faults:\n      - {}", fault_line)),
         "rig.yaml:17:", what);
   };
-  bad("{at_move: 0, fault: unplug}", "outside [1, 1000000]");
+  bad("{at_move: -1, fault: unplug}", "outside [0, 1000000]");
+  bad("{at_move: 0, fault: timeout}", "at_move = 0 (before the first move) is for an unplug only");
   bad("{at_move: 3, fault: stall}", "fault 'stall': unplug or timeout");
   bad("{at_capture: 3, fault: unplug}", "missing key 'at_move'");
   bad("{at_move: 3, fault: unplug, for_s: -1}", "for_s = -1 is outside");

@@ -48,6 +48,7 @@ class SimMount final : public Mount {
  private:
   void settleTruth(const MountPose& reported);
   void fireFaults();
+  void applyFaults(const std::vector<SimFault>& due);
   void replugIfDue();
 
   Clock& clock_;
