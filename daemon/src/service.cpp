@@ -12,6 +12,7 @@
 #include <systemd/sd-daemon.h>
 #include <unistd.h>
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -46,8 +47,13 @@ class Service {
  public:
   explicit Service(const ServiceOptions& o) : opts_(o), cfg_(o.config) {}
   ~Service() {
-    for (int fd : {epfd_, sfd_, ifd_, tfd_, to_worker_, from_worker_}) {
+    for (int fd : {epfd_, sfd_, ifd_, tfd_}) {
       if (fd >= 0) ::close(fd);
+    }
+    for (const Slot& sl : slots_) {
+      for (int fd : {sl.to, sl.from}) {
+        if (fd >= 0) ::close(fd);
+      }
     }
   }
 
@@ -59,8 +65,11 @@ class Service {
   /// its log file.
   void log(int prio, const std::string& id, const std::string& msg) {
     std::lock_guard lock(log_mutex_);
-    const bool running = !id.empty() && id == current_id_;
-    logger_.write(LogEntry{prio, id, running ? progress_.stage : std::string(), msg});
+    std::string stage;
+    for (const Slot& sl : slots_) {
+      if (sl.busy && !id.empty() && id == sl.id) stage = sl.progress.stage;
+    }
+    logger_.write(LogEntry{prio, id, stage, msg});
     if (!id.empty()) {
       std::ofstream f(spool_->logFile(id), std::ios::app);
       f << utcNow() << ' ' << msg << '\n';
@@ -71,8 +80,11 @@ class Service {
   void notifyStatus();
   void writeJobState(const std::string& id, const std::string& status, const Progress& p,
                      const std::string& error = "");
-  /// Starts the next job if the worker is free. Returns false when there is none.
+  /// Starts the next jobs that the free slots may take. Returns whether any job runs.
   bool startNext();
+  /// Starts the best job that slot `s` may take beside the other slot's; false if none.
+  bool startIn(int s);
+  bool anyBusy() const { return slots_[0].busy || slots_[1].busy; }
   void handleCancels();
   nlohmann::json resultBase(const std::string& id, const std::string& status) const;
 
@@ -85,25 +97,36 @@ class Service {
   std::mutex log_mutex_;
   Logger logger_ = Logger::forStderr();
 
-  // The worker process.
-  Expected<void> spawnWorker();
-  void onWorkerReadable();
-  void onWorkerLine(const nlohmann::json& ev);
-  void onWorkerGone();
-  void send(const nlohmann::json& cmd);
-  pid_t worker_pid_ = -1;
-  int to_worker_ = -1, from_worker_ = -1;
-  std::string worker_buf_;
+  // Two slots, each with its own worker process: slot 0 takes any job; slot 1 only a job
+  // that runs beside slot 0's with exactly one of the two using the rig, so the rig is
+  // exclusive (one capture at a time) and a render runs beside a capture.
+  struct Slot {
+    pid_t pid = -1;
+    int to = -1, from = -1;
+    std::string buf;
+    bool busy = false, cancel = false, stop_sent = false;
+    bool rig = false;  ///< the running job captures: it holds the rig
+    std::string id, name;
+    Progress progress;
+    std::string started_utc;
+  };
+  std::array<Slot, 2> slots_;
+  Expected<void> spawnWorker(int s);
+  void onWorkerReadable(int s);
+  void onWorkerLine(int s, const nlohmann::json& ev);
+  void onWorkerGone(int s);
+  void send(int s, const nlohmann::json& cmd);
   std::map<std::string, int> crashes_;  ///< worker deaths per job
   /// Jobs that could not be moved out of cur/ (a full disk, permissions): not retried in a loop.
   std::set<std::string> stuck_;
-  std::map<std::string, int> priorities_;  ///< of queued jobs, read once each
-
-  bool busy_ = false;
-  bool cancel_ = false, stop_sent_ = false;
-  std::string current_id_, current_name_;
-  Progress progress_;
-  std::string started_utc_;
+  struct Queued {
+    int priority = 0;
+    bool rig = false;  ///< has a capture stage
+  };
+  /// What the scheduler reads of a job file (its priority, whether it captures), once each;
+  /// the worker parses and validates the whole job.
+  Queued peek(const std::string& id, JobPlace place);
+  std::map<std::string, Queued> queued_;
 };
 
 Expected<void> Service::setup() {
@@ -180,10 +203,13 @@ void Service::reload() {
 
 void Service::notifyStatus() {
   std::string status;
-  if (busy_) {
-    status = fmt::format("STATUS=job {}: {} {}/{} ({:.0f}%)", current_name_, progress_.stage,
-                         progress_.frames_done, progress_.frames_total, 100.0 * progress_.fraction);
-  } else {
+  for (const Slot& sl : slots_) {
+    if (!sl.busy) continue;
+    status += fmt::format("{}job {}: {} {}/{} ({:.0f}%)", status.empty() ? "STATUS=" : "; ",
+                          sl.name, sl.progress.stage, sl.progress.frames_done,
+                          sl.progress.frames_total, 100.0 * sl.progress.fraction);
+  }
+  if (status.empty()) {
     status = fmt::format("STATUS=idle, {} queued", spool_->ids(JobPlace::kNew).size());
   }
   sd_notify(0, status.c_str());
@@ -212,7 +238,8 @@ nlohmann::json Service::resultBase(const std::string& id, const std::string& sta
           {"finished_utc", utcNow()}};
 }
 
-Expected<void> Service::spawnWorker() {
+Expected<void> Service::spawnWorker(int s) {
+  Slot& sl = slots_[std::size_t(s)];
   int in_pipe[2], out_pipe[2];
   if (::pipe2(in_pipe, O_CLOEXEC) != 0) {
     return fail(ErrorCode::kIo, fmt::format("pipe: {}", std::strerror(errno)), errno);
@@ -252,25 +279,26 @@ Expected<void> Service::spawnWorker() {
     return fail(ErrorCode::kIo,
                 fmt::format("cannot start the worker {}: {}", path, std::strerror(rc)), rc);
   }
-  worker_pid_ = pid;
-  to_worker_ = in_pipe[1];
-  from_worker_ = out_pipe[0];
-  worker_buf_.clear();
-  ::fcntl(from_worker_, F_SETFL, O_NONBLOCK);
+  sl.pid = pid;
+  sl.to = in_pipe[1];
+  sl.from = out_pipe[0];
+  sl.buf.clear();
+  ::fcntl(sl.from, F_SETFL, O_NONBLOCK);
   epoll_event ev{};
   ev.events = EPOLLIN;
-  ev.data.fd = from_worker_;
-  epoll_ctl(epfd_, EPOLL_CTL_ADD, from_worker_, &ev);
+  ev.data.fd = sl.from;
+  epoll_ctl(epfd_, EPOLL_CTL_ADD, sl.from, &ev);
   log(6, "", fmt::format("worker {} started (pid {})", path, pid));
   return {};
 }
 
-void Service::send(const nlohmann::json& cmd) {
-  if (to_worker_ < 0) return;
+void Service::send(int s, const nlohmann::json& cmd) {
+  const int to = slots_[std::size_t(s)].to;
+  if (to < 0) return;
   const std::string line = cmd.dump() + "\n";
   std::size_t off = 0;
   while (off < line.size()) {
-    const ssize_t n = ::write(to_worker_, line.data() + off, line.size() - off);
+    const ssize_t n = ::write(to, line.data() + off, line.size() - off);
     if (n < 0) {
       if (errno == EINTR) continue;
       return;  // the worker died: its EOF is handled by the loop
@@ -279,59 +307,87 @@ void Service::send(const nlohmann::json& cmd) {
   }
 }
 
+Service::Queued Service::peek(const std::string& id, JobPlace place) {
+  auto known = queued_.find(id);
+  if (known != queued_.end()) return known->second;
+  Queued q;
+  if (auto root =
+          yaml::parseFile(spool_->jobFile({id, place}), yaml::Limits{256u << 10, 8, 50000, 4096})) {
+    if (const yaml::Node* p = root->find("priority")) {
+      if (auto v = yaml::asInteger(*p, -100, 100)) q.priority = int(*v);
+    }
+    q.rig = root->find("capture") != nullptr;
+  }
+  return queued_.emplace(id, q).first->second;
+}
+
 bool Service::startNext() {
-  if (busy_ || stopping_) return busy_;
-  if (worker_pid_ < 0) {
-    if (auto ok = spawnWorker(); !ok) {
+  if (stopping_) return anyBusy();
+  // Slot 0 first: slot 1 is only ever beside a running slot 0.
+  if (!slots_[0].busy) startIn(0);
+  if (slots_[0].busy && !slots_[1].busy) startIn(1);
+  return anyBusy();
+}
+
+bool Service::startIn(int s) {
+  Slot& sl = slots_[std::size_t(s)];
+  const Slot& other = slots_[std::size_t(1 - s)];
+  // Beside a running job, only one that differs in its use of the rig.
+  auto fits = [&](const Queued& q) { return !other.busy || q.rig != other.rig; };
+  // Interrupted jobs first (they were claimed before a crash), then the queue by priority.
+  std::string id;
+  bool resumed = false;
+  Queued chosen;
+  for (const std::string& c : spool_->ids(JobPlace::kCur)) {
+    if (stuck_.contains(c) || (other.busy && c == other.id)) continue;
+    const Queued q = peek(c, JobPlace::kCur);
+    if (!fits(q)) continue;
+    id = c;
+    chosen = q;
+    resumed = true;
+    break;
+  }
+  if (id.empty()) {
+    int best = -1000;
+    for (const std::string& cand : spool_->ids(JobPlace::kNew)) {
+      const Queued q = peek(cand, JobPlace::kNew);
+      if (fits(q) && q.priority > best) {
+        best = q.priority;
+        id = cand;
+        chosen = q;
+      }
+    }
+    if (id.empty()) return false;
+  }
+  if (sl.pid < 0) {
+    if (auto ok = spawnWorker(s); !ok) {
       log(3, "", ok.error().describe());
       return false;
     }
   }
-  // Interrupted jobs first (they were claimed before a crash), then the queue by priority.
-  std::string id;
-  auto cur = spool_->ids(JobPlace::kCur);
-  std::erase_if(cur, [this](const std::string& c) { return stuck_.contains(c); });
-  if (!cur.empty()) {
-    id = cur.front();
+  if (resumed) {
     log(6, id, "resuming an interrupted job");
-  } else {
-    int best = -1000;
-    for (const std::string& cand : spool_->ids(JobPlace::kNew)) {
-      // Only the priority is read here; the worker parses and validates the whole job (and a
-      // bad file fails there with its file:line:column).
-      auto known = priorities_.find(cand);
-      if (known == priorities_.end()) {
-        int priority = 0;
-        if (auto root = yaml::parseFile(spool_->jobFile({cand, JobPlace::kNew}),
-                                        yaml::Limits{256u << 10, 8, 50000, 4096})) {
-          if (const yaml::Node* p = root->find("priority")) {
-            if (auto v = yaml::asInteger(*p, -100, 100)) priority = int(*v);
-          }
-        }
-        known = priorities_.emplace(cand, priority).first;
-      }
-      const int priority = known->second;
-      if (priority > best) {
-        best = priority;
-        id = cand;
-      }
-    }
-    if (id.empty()) return false;
-    priorities_.erase(id);
-    if (auto ok = spool_->claim(id); !ok) {
-      log(4, id, ok.error().describe());
-      return false;  // somebody moved it; the inotify event brings us back
-    }
+  } else if (auto ok = spool_->claim(id); !ok) {
+    queued_.erase(id);
+    log(4, id, ok.error().describe());
+    return false;  // somebody moved it; the inotify event brings us back
   }
-  busy_ = true;
-  current_id_ = id;
+  queued_.erase(id);
+  sl.busy = true;
+  sl.rig = chosen.rig;
+  sl.id = id;
   const auto dash = id.find('-', id.find('-') + 1);
-  current_name_ = dash == std::string::npos ? id : id.substr(dash + 1);
-  cancel_ = false;
-  stop_sent_ = false;
-  started_utc_ = utcNow();
-  progress_ = Progress{"load", 0, 0, 0.0};
-  writeJobState(id, "running", progress_);
+  sl.name = dash == std::string::npos ? id : id.substr(dash + 1);
+  sl.cancel = false;
+  sl.stop_sent = false;
+  sl.started_utc = utcNow();
+  sl.progress = Progress{"load", 0, 0, 0.0};
+  if (other.busy) {
+    log(6, id,
+        fmt::format("starting beside {} ({} the rig)", other.name,
+                    chosen.rig ? "using" : "not using"));
+  }
+  writeJobState(id, "running", sl.progress);
   std::vector<std::string> inputs;
   for (const auto& r : cfg_.roots.inputs) inputs.push_back(r.string());
   nlohmann::json run = {{"cmd", "run"},
@@ -351,59 +407,64 @@ bool Service::startNext() {
                       {"poll_s", k.poll_s},
                       {"relcam", k.relcam}};
   }
-  send(run);
+  send(s, run);
   notifyStatus();
   return true;
 }
 
-void Service::onWorkerReadable() {
+void Service::onWorkerReadable(int s) {
+  Slot& sl = slots_[std::size_t(s)];
   char chunk[8192];
   while (true) {
-    const ssize_t n = ::read(from_worker_, chunk, sizeof chunk);
+    const ssize_t n = ::read(sl.from, chunk, sizeof chunk);
     if (n < 0 && errno == EINTR) continue;
     if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) break;
     if (n <= 0) {
-      onWorkerGone();
+      onWorkerGone(s);
       return;
     }
-    worker_buf_.append(chunk, std::size_t(n));
-    if (worker_buf_.size() > (16u << 20)) {
+    sl.buf.append(chunk, std::size_t(n));
+    if (sl.buf.size() > (16u << 20)) {
       log(3, "", "the worker floods its pipe: restarting it");
-      ::kill(worker_pid_, SIGKILL);
-      onWorkerGone();
+      ::kill(sl.pid, SIGKILL);
+      onWorkerGone(s);
       return;
     }
   }
   std::size_t nl;
-  while ((nl = worker_buf_.find('\n')) != std::string::npos) {
-    auto j = nlohmann::json::parse(worker_buf_.substr(0, nl), nullptr, false);
-    worker_buf_.erase(0, nl + 1);
-    if (!j.is_discarded() && j.is_object()) onWorkerLine(j);
+  while ((nl = sl.buf.find('\n')) != std::string::npos) {
+    auto j = nlohmann::json::parse(sl.buf.substr(0, nl), nullptr, false);
+    sl.buf.erase(0, nl + 1);
+    if (!j.is_discarded() && j.is_object()) onWorkerLine(s, j);
   }
 }
 
-void Service::onWorkerLine(const nlohmann::json& ev) {
+void Service::onWorkerLine(int s, const nlohmann::json& ev) {
+  Slot& sl = slots_[std::size_t(s)];
   const std::string type = ev.value("event", "");
   const std::string id = ev.value("id", "");
   if (type == "ready") return;
-  if (!busy_ || id != current_id_) return;
+  if (!sl.busy || id != sl.id) return;
   if (type == "log") {
     log(6, id, ev.value("msg", ""));
     return;
   }
   if (type == "progress") {
-    progress_ = Progress{ev.value("stage", ""), ev.value("frames_done", 0),
-                         ev.value("frames_total", 0), ev.value("fraction", 0.0)};
-    writeJobState(id, "running", progress_);
+    sl.progress = Progress{ev.value("stage", ""), ev.value("frames_done", 0),
+                           ev.value("frames_total", 0), ev.value("fraction", 0.0)};
+    writeJobState(id, "running", sl.progress);
     notifyStatus();
     return;
   }
   if (type != "end") return;
-  busy_ = false;
   crashes_.erase(id);
+  const Progress progress = sl.progress;
+  const bool cancelled = sl.cancel;
+  const std::string started = sl.started_utc;
+  // The slot stays busy until the job has left cur/, so that no other slot resumes it.
   const std::string status = ev.value("status", "failed");
   auto res = resultBase(id, status);
-  res["started_utc"] = started_utc_;
+  res["started_utc"] = started;
   if (ev.contains("job")) res["job"] = ev["job"];
   if (ev.contains("result")) res["figures"] = ev["result"];
   if (status == "failed") {
@@ -415,19 +476,19 @@ void Service::onWorkerLine(const nlohmann::json& ev) {
       log(3, id, ok.error().describe());
       stuck_.insert(id);
     }
-    writeJobState(id, "failed", progress_, msg);
-  } else if (status == "stopped" && cancel_) {
-    log(6, id, fmt::format("cancelled after {} frames", progress_.frames_done));
+    writeJobState(id, "failed", progress, msg);
+  } else if (status == "stopped" && cancelled) {
+    log(6, id, fmt::format("cancelled after {} frames", progress.frames_done));
     res["status"] = "cancelled";
     (void)spool_->finish(id, JobPlace::kCur, false, res);
     spool_->clearCancel(id);
-    writeJobState(id, "cancelled", progress_);
+    writeJobState(id, "cancelled", progress);
   } else if (status == "stopped") {
     // SIGTERM: the job stays in cur/ and resumes at the next start.
     log(6, id,
         fmt::format("interrupted after {} frames; resumes at the next start",
-                    progress_.frames_done));
-    writeJobState(id, "interrupted", progress_);
+                    progress.frames_done));
+    writeJobState(id, "interrupted", progress);
   } else {
     const auto& f = res.contains("figures") ? res["figures"] : nlohmann::json::object();
     log(6, id,
@@ -439,29 +500,32 @@ void Service::onWorkerLine(const nlohmann::json& ev) {
       log(3, id, ok.error().describe());
       stuck_.insert(id);
     }
-    writeJobState(id, "done", progress_);
+    writeJobState(id, "done", progress);
   }
-  current_id_.clear();
+  sl.busy = false;
+  sl.id.clear();
 }
 
-void Service::onWorkerGone() {
-  epoll_ctl(epfd_, EPOLL_CTL_DEL, from_worker_, nullptr);
-  ::close(from_worker_);
-  ::close(to_worker_);
-  from_worker_ = to_worker_ = -1;
+void Service::onWorkerGone(int s) {
+  Slot& sl = slots_[std::size_t(s)];
+  epoll_ctl(epfd_, EPOLL_CTL_DEL, sl.from, nullptr);
+  ::close(sl.from);
+  ::close(sl.to);
+  sl.from = sl.to = -1;
   int wstatus = 0;
-  ::waitpid(worker_pid_, &wstatus, 0);
+  ::waitpid(sl.pid, &wstatus, 0);
   const std::string how = WIFSIGNALED(wstatus)
                               ? fmt::format("killed by signal {}", WTERMSIG(wstatus))
                               : fmt::format("exit status {}", WEXITSTATUS(wstatus));
-  worker_pid_ = -1;
-  if (!busy_) {
+  sl.pid = -1;
+  if (!sl.busy) {
     if (!stopping_) log(4, "", fmt::format("the worker ended ({})", how));
     return;
   }
-  busy_ = false;
-  const std::string id = current_id_;
-  current_id_.clear();
+  sl.busy = false;
+  const std::string id = sl.id;
+  const Progress progress = sl.progress;
+  sl.id.clear();
   const int n = ++crashes_[id];
   if (n >= 3) {
     log(3, id, fmt::format("the worker died {} times on this job ({}): failing it", n, how));
@@ -469,24 +533,28 @@ void Service::onWorkerGone() {
     res["error"] = {{"code", "worker"},
                     {"message", fmt::format("the worker died {} times ({})", n, how)}};
     (void)spool_->finish(id, JobPlace::kCur, false, res);
-    writeJobState(id, "failed", progress_, res["error"]["message"]);
+    writeJobState(id, "failed", progress, res["error"]["message"]);
     crashes_.erase(id);
   } else {
     log(4, id, fmt::format("the worker died ({}); restarting it to resume the job", how));
-    writeJobState(id, "interrupted", progress_);
+    writeJobState(id, "interrupted", progress);
   }
 }
 
 void Service::handleCancels() {
   for (const std::string& id : spool_->cancelRequests()) {
-    if (busy_ && id == current_id_) {
-      if (!cancel_) {
+    bool running = false;
+    for (int s = 0; s < 2; ++s) {
+      Slot& sl = slots_[std::size_t(s)];
+      if (!sl.busy || id != sl.id) continue;
+      running = true;
+      if (!sl.cancel) {
         log(6, id, "cancel requested: stopping after the current frame");
-        cancel_ = true;
-        send({{"cmd", "stop"}});
+        sl.cancel = true;
+        send(s, {{"cmd", "stop"}});
       }
-      continue;
     }
+    if (running) continue;
     if (spool_->claim(id)) {
       log(6, id, "cancelled before it started");
       (void)spool_->finish(id, JobPlace::kCur, false, resultBase(id, "cancelled"));
@@ -509,13 +577,13 @@ int Service::run() {
                   cfg_.roots.output.string(), cfg_.roots.inputs.size()));
   handleCancels();
   startNext();
-  if (!busy_ && worker_pid_ < 0 && !opts_.exit_when_idle) {
-    // Start the worker now, so that the first job does not wait for its libraries to load.
-    if (auto ok = spawnWorker(); !ok) log(3, "", ok.error().describe());
+  if (!slots_[0].busy && slots_[0].pid < 0 && !opts_.exit_when_idle) {
+    // Start a worker now, so that the first job does not wait for its libraries to load.
+    if (auto ok = spawnWorker(0); !ok) log(3, "", ok.error().describe());
   }
   notifyStatus();
   while (true) {
-    if (!busy_ && (stopping_ || opts_.exit_when_idle)) {
+    if (!anyBusy() && (stopping_ || opts_.exit_when_idle)) {
       if (stopping_ || !startNext()) break;
     }
     epoll_event evs[8];
@@ -536,10 +604,13 @@ int Service::run() {
           } else if (!stopping_) {
             stopping_ = true;
             sd_notify(0, "STOPPING=1");
-            log(6, "", busy_ ? "stopping after the current frame" : "stopping");
-            if (busy_ && !stop_sent_) {
-              stop_sent_ = true;
-              send({{"cmd", "stop"}});
+            log(6, "", anyBusy() ? "stopping after the current frame" : "stopping");
+            for (int s = 0; s < 2; ++s) {
+              Slot& sl = slots_[std::size_t(s)];
+              if (sl.busy && !sl.stop_sent) {
+                sl.stop_sent = true;
+                send(s, {{"cmd", "stop"}});
+              }
             }
           }
         }
@@ -558,24 +629,31 @@ int Service::run() {
         std::uint64_t ticks;
         (void)!::read(tfd_, &ticks, sizeof ticks);
         sd_notify(0, "WATCHDOG=1");
-      } else if (fd == from_worker_ && from_worker_ >= 0) {
-        onWorkerReadable();
-        rescan = !busy_;
+      } else {
+        for (int s = 0; s < 2; ++s) {
+          const Slot& sl = slots_[std::size_t(s)];
+          if (fd != sl.from || sl.from < 0) continue;
+          const bool was_busy = sl.busy;
+          onWorkerReadable(s);
+          rescan = rescan || (was_busy && !slots_[std::size_t(s)].busy);
+          break;
+        }
       }
     }
     if (rescan) {
       handleCancels();
-      if (!busy_ && !stopping_ && !opts_.exit_when_idle) startNext();
+      if (!stopping_) startNext();
       notifyStatus();
     }
   }
-  if (worker_pid_ > 0) {
+  for (Slot& sl : slots_) {
+    if (sl.pid <= 0) continue;
     // Closing its stdin ends an idle worker.
-    ::close(to_worker_);
-    to_worker_ = -1;
+    ::close(sl.to);
+    sl.to = -1;
     int wstatus = 0;
-    ::waitpid(worker_pid_, &wstatus, 0);
-    worker_pid_ = -1;
+    ::waitpid(sl.pid, &wstatus, 0);
+    sl.pid = -1;
   }
   log(6, "", "stopped");
   return 0;

@@ -793,6 +793,50 @@ TEST_F(RelcamdTest, AWorkerWhoseRelcamdDiedAtItsSpawnNeverRunsTheJob) {
   ::prctl(PR_SET_CHILD_SUBREAPER, 0);
 }
 
+// The rig is exclusive and a render runs beside a capture: of two capture jobs and a render
+// job, submitted in that order, the render is done while the first capture job still runs,
+// and the second capture job starts only once the first has finished.
+TEST_F(RelcamdTest, ARenderRunsBesideACaptureAndTheRigIsExclusive) {
+  Relcamd d(dir_);
+  auto captureJob = [&](const std::string& name) {
+    std::string text = relcam::test::writeCaptureJob(dir_ / "in", name, 2, 256);
+    text.replace(text.find("plan: full"), 10, "plan: region:-60:60:-20:20");
+    std::ofstream(dir_ / "in" / (name + ".yaml")) << text;
+    return d.submit(dir_ / "in" / (name + ".yaml"));
+  };
+  const std::string a = captureJob("cap-a");
+  const std::string b = captureJob("cap-b");
+  const std::string r = d.submit(writeJob("render", smallJob("render", 4)));
+  d.start({"--exit-when-idle"});
+  bool overlap = false, beside = false;
+  std::string a_when_r_done;
+  const auto t0 = Clock::now();
+  while (!d.wait(0.0) && secondsSince(t0) < 600) {
+    const std::string sa = d.status(a).value("status", ""), sb = d.status(b).value("status", "");
+    overlap = overlap || (sa == "running" && sb == "running");
+    const std::string sr = d.status(r).value("status", "");
+    if (sr == "running" && sa == "running") beside = true;
+    if (sr == "done" && a_when_r_done.empty()) a_when_r_done = d.status(a).value("status", "");
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_EQ(d.wait(10.0), std::optional<int>(0)) << slurp(d.log());
+  for (const auto& id : {a, b, r}) {
+    ASSERT_EQ(d.status(id).value("status", ""), "done") << id << "\n" << slurp(d.log());
+  }
+  EXPECT_FALSE(overlap) << "two captures ran at once";
+  EXPECT_TRUE(beside) << slurp(d.log());
+  EXPECT_EQ(a_when_r_done, "running") << "the render waited for the capture job";
+  const std::string log = slurp(d.log());
+  EXPECT_NE(log.find("starting beside cap-a (not using the rig)"), std::string::npos) << log;
+  auto result = [&](const std::string& id) {
+    return nlohmann::json::parse(slurp(d.state() / "spool/done" / (id + ".result.json")), nullptr,
+                                 false);
+  };
+  // UTC to the second: the second capture started no earlier than the first finished.
+  EXPECT_GE(result(b).value("started_utc", ""), result(a).value("finished_utc", "~"));
+  EXPECT_LE(result(r).value("finished_utc", "~"), result(a).value("finished_utc", ""));
+}
+
 }  // namespace
 
 namespace {

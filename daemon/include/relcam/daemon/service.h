@@ -1,15 +1,16 @@
 #pragma once
 // relcamd's main loop: a systemd Type=notify service (sd_notify(3)) that takes jobs from the
-// spool and runs them one at a time, checkpointed, in a persistent relcam-worker process
-// (worker.h): relcamd links nothing heavy, so it is READY at once, and a crashed worker is
-// restarted and its job resumed (a job that kills the worker three times fails).
+// spool and runs them, checkpointed, in persistent relcam-worker processes (worker.h): relcamd
+// links nothing heavy, so it is READY at once, and a crashed worker is restarted and its job
+// resumed (a job that kills the worker three times fails). Two slots, one worker each: at most
+// one job that captures (the rig is exclusive) and, beside it, one that does not.
 //
 //   start:    create the spool, READY=1, start the worker, resume jobs left in cur/ (a crash
 //             or a reboot), then the queue by priority (ties: oldest first)
 //   loop:     epoll over signalfd (TERM, INT, HUP), inotify (new/, cancel/), a watchdog
 //             timerfd (WATCHDOG=1 every WatchdogSec/2 when systemd asks for it) and the
 //             worker's event pipe; no polling, so an idle daemon uses no CPU
-//   STATUS=   the current job and its progress, or "idle"
+//   STATUS=   the running jobs and their progress, or "idle"
 //   SIGHUP:   re-reads the configuration (roots, limits, threads) for the next job
 //   SIGTERM:  STOPPING=1, the worker stops after its current frame (checkpoint written),
 //             the job stays in cur/ to resume at the next start, exit 0
