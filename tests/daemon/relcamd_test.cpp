@@ -837,6 +837,62 @@ TEST_F(RelcamdTest, ARenderRunsBesideACaptureAndTheRigIsExclusive) {
   EXPECT_LE(result(r).value("finished_utc", "~"), result(a).value("finished_utc", ""));
 }
 
+// SIGHUP re-reads relcamd.yaml for the next job; a broken file is refused with its position
+// and the old configuration stays. Jobs go into the spool directly here: `relcam submit`
+// would check them against the file's new limits itself.
+TEST_F(RelcamdTest, SighupReloadsTheConfigurationForTheNextJob) {
+  Relcamd d(dir_);
+  const std::string base = slurp(d.config());
+  auto spool = [&](const std::string& name, int frames) {
+    const std::string id = "20990101T000000000-000000-" + name;
+    const fs::path tmp = d.state() / "spool/tmp" / (id + ".yaml");
+    std::ofstream(tmp) << smallJob(name, frames);
+    fs::rename(tmp, d.state() / "spool/new" / (id + ".yaml"));
+    return id;
+  };
+  auto logHas = [&](const std::string& what, double timeout_s) {
+    const auto t0 = Clock::now();
+    while (secondsSince(t0) < timeout_s) {
+      if (slurp(d.log()).find(what) != std::string::npos) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  };
+  // From the state files: `relcam status` reads the configuration too, broken below.
+  auto state = [&](const std::string& id) {
+    auto j = nlohmann::json::parse(slurp(d.state() / "state" / (id + ".json")), nullptr, false);
+    return j.is_object() ? j : nlohmann::json::object();
+  };
+  auto waitFor = [&](const std::string& id, const std::string& want) {
+    const auto t0 = Clock::now();
+    while (secondsSince(t0) < 60.0) {
+      if (state(id).value("status", "") == want) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  };
+  d.start();
+  ASSERT_TRUE(logHas("ready:", 20.0)) << slurp(d.log());
+  std::ofstream(d.config(), std::ios::trunc) << base << "limits: {max_frames: 3}\n";
+  ASSERT_EQ(::kill(d.pid(), SIGHUP), 0);
+  ASSERT_TRUE(logHas("reloaded", 20.0)) << slurp(d.log());
+  const std::string four = spool("four", 4);
+  ASSERT_TRUE(waitFor(four, "failed")) << slurp(d.log());
+  const std::string why = state(four).value("error", "");
+  EXPECT_NE(why.find("outside [1, 3]"), std::string::npos) << why;
+  // A broken file: refused where it breaks, the limits of the last good one stay.
+  std::ofstream(d.config(), std::ios::trunc) << base << "limits: {max_frames: 3\n";
+  ASSERT_EQ(::kill(d.pid(), SIGHUP), 0);
+  ASSERT_TRUE(logHas("(keeping the old configuration)", 20.0)) << slurp(d.log());
+  EXPECT_TRUE(logHas("relcamd.yaml:", 1.0)) << slurp(d.log());
+  const std::string three = spool("three", 3);
+  ASSERT_TRUE(waitFor(three, "done")) << slurp(d.log());
+  const std::string four_again = spool("four-again", 4);
+  ASSERT_TRUE(waitFor(four_again, "failed")) << slurp(d.log());
+  ASSERT_EQ(::kill(d.pid(), SIGTERM), 0);
+  EXPECT_EQ(d.wait(30.0), std::optional<int>(0)) << slurp(d.log());
+}
+
 }  // namespace
 
 namespace {
