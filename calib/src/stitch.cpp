@@ -10,8 +10,10 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <memory>
 #include <numbers>
@@ -184,6 +186,18 @@ struct PairWork {
 
 std::string angleText(double deg) { return fmt::format("{:.3f} deg", deg); }
 
+/// Ends a bundle adjustment between iterations when a stop is asked for (SIGTERM).
+class StopCallback final : public ceres::IterationCallback {
+ public:
+  explicit StopCallback(const std::function<bool()>& stop) : stop_(stop) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
+    return stop_ && stop_() ? ceres::SOLVER_ABORT : ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const std::function<bool()>& stop_;
+};
+
 }  // namespace
 
 double rotationAngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
@@ -196,6 +210,10 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
   const auto t_start = SteadyClock::now();
   auto say = [&](const std::string& s) {
     if (opt.progress) opt.progress(s);
+  };
+  auto stopped = [&] { return opt.should_stop && opt.should_stop(); };
+  auto stopError = [](const char* where) {
+    return fail(ErrorCode::kIo, fmt::format("stitch stopped {}", where), ECANCELED);
   };
   StitchResult res;
   auto t0 = SteadyClock::now();
@@ -252,6 +270,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
   res.timings.load_s = since(t0);
   say(fmt::format("stitch: {} shots of {} x {} read in {:.2f} s", n, cal.width, cal.height,
                   res.timings.load_s));
+  if (stopped()) return stopError("after reading the shots");
 
   // ---- Features ----
   t0 = SteadyClock::now();
@@ -295,6 +314,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
   std::size_t total_kp = 0;
   for (const auto& k : kp) total_kp += k.size();
   say(fmt::format("stitch: {} SIFT keypoints in {:.2f} s", total_kp, res.timings.features_s));
+  if (stopped()) return stopError("after the features");
 
   // ---- Matching between predicted overlaps ----
   t0 = SteadyClock::now();
@@ -387,6 +407,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
     say(fmt::format("stitch: {} predicted overlaps, {} matched ({} inlier matches) in {:.2f} s",
                     pairs.size(), measured, matches, res.timings.matching_s));
   }
+  if (stopped()) return stopError("after the matching");
 
   // ---- Re-initialise shots whose pairs disagree with the prediction ----
   std::vector<Eigen::Matrix3d> init(n);
@@ -533,7 +554,8 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
     return l.project(r.transpose() * q);
   };
   std::vector<std::size_t> shot_obs(n, 0);
-  auto solve = [&](double loss_px, bool depth) {
+  // false: a stop ended it (should_stop)
+  auto solve = [&](double loss_px, bool depth) -> bool {
     ceres::Problem::Options po;
     po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
     ceres::Problem pr(po);
@@ -548,7 +570,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
       track_used[o.track] = 1;
       ++shot_obs[o.shot];
     }
-    if (pr.NumResidualBlocks() == 0) return;
+    if (pr.NumResidualBlocks() == 0) return true;
     const double inv_sigma = 1.0 / degToRad(opt.prior_sigma_deg);
     for (std::size_t i = 0; i < n; ++i) {
       if (shot_obs[i] == 0) continue;
@@ -592,14 +614,18 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
     so.parameter_tolerance = 1e-12;
     so.gradient_tolerance = 1e-14;
     so.logging_type = ceres::SILENT;
+    StopCallback stop_cb(opt.should_stop);
+    if (opt.should_stop) so.callbacks.push_back(&stop_cb);
     ceres::Solver::Summary summary;
     ceres::Solve(so, &pr, &summary);
+    if (summary.termination_type == ceres::USER_FAILURE && stopped()) return false;
     say(
         fmt::format("stitch: bundle adjustment (loss {:.1f} px{}): {} iterations ({}), cost "
                     "{:.6g} -> {:.6g} in {:.2f} s",
                     loss_px, depth ? ", depths free" : "", summary.iterations.size(),
                     ceres::TerminationTypeToString(summary.termination_type), summary.initial_cost,
                     summary.final_cost, summary.total_time_in_seconds));
+    return true;
   };
   auto residuals = [&]() {
     std::vector<double> r;
@@ -617,8 +643,8 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
   };
   if (!obs.empty()) {
     const double wide = std::max(10.0 * opt.huber_px, 10.0);
-    solve(wide, false);
-    if (opt.refine_depth) solve(wide, true);
+    if (!solve(wide, false)) return stopError("in the bundle adjustment");
+    if (opt.refine_depth && !solve(wide, true)) return stopError("in the bundle adjustment");
     const double sigma = median(residuals()) / 1.1774;
     const double cut = std::max(opt.outlier_px, 5.0 * sigma);
     for (auto& o : obs) {
@@ -627,7 +653,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
         ++res.outliers;
       }
     }
-    solve(opt.huber_px, opt.refine_depth);
+    if (!solve(opt.huber_px, opt.refine_depth)) return stopError("in the bundle adjustment");
   }
   res.timings.adjust_s = since(t0);
   lensFromArray(res.lens, lens_p.data());
@@ -760,6 +786,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
       "parallax median {:.3f} px, max {:.2f} px; adjusted in {:.2f} s",
       res.tracks, res.observations, res.outliers, res.rms_px, res.median_px, res.parallax_median_px,
       res.parallax_max_px, res.timings.adjust_s));
+  if (stopped()) return stopError("after the bundle adjustment");
 
   // ---- Photometry and blending ----
   std::vector<detail::PlacedShot> placed(n);
@@ -775,6 +802,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
       "corner {:.3f}, in {:.2f} s",
       photo.samples, photo.rms_log, std::exp(photo.b[0] + photo.b[1] + photo.b[2] + photo.b[3]),
       res.timings.photometric_s));
+  if (stopped()) return stopError("after the photometry");
   if (opt.blend) {
     t0 = SteadyClock::now();
     int width = opt.width;

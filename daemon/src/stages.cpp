@@ -270,8 +270,13 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
   so.progress = [&](const std::string& m) {
     if (o.log) o.log(m);
   };
+  so.should_stop = o.should_stop;  // SIGTERM need not wait for the whole stitch
   const auto t0 = SteadyClock::now();
   auto r = calib::stitchCapture(dir, *cal, so);
+  if (!r && r.error().sys_errno == ECANCELED && o.should_stop && o.should_stop()) {
+    if (o.log) o.log(fmt::format("{}; it runs again at the next start", r.error().message));
+    return st;  // not completed: the job stops, resumable
+  }
   if (!r) {
     Error e = r.error();
     e.message = fmt::format("stitch: {}", e.message);

@@ -226,6 +226,62 @@ TEST(StagedRunner, CaptureStitchRenderResumesByteIdentical) {
 /// a device that does not come back in time fails the job with the shot and the cause, the
 /// shots taken are kept, and once the device is back the same job resumes there. Every way, the
 /// images and the stitched panorama are the bytes of a run without faults.
+// SIGTERM during a stitch: the stitch ends between its stages or inside the bundle adjustment
+// (a Ceres callback), the job stops resumable without a panorama, and the next run stitches.
+TEST(StagedRunner, AStopEndsTheStitchBetweenItsStagesAndItResumes) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("relcam-staged-stop-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::string text = test::writeCaptureJob(dir, "stop", 2, 256);
+  text.replace(text.find("plan: full"), 10, "plan: region:-60:60:-20:20");
+  Roots roots;
+  roots.inputs = {dir, fs::path(RELCAM_SOURCE_DIR) / "data"};
+  roots = *roots.resolved();
+  auto job = parseJob(text, (dir / "stop.yaml").string(), roots, JobLimits{});
+  ASSERT_TRUE(job) << job.error().describe();
+  struct Case {
+    std::string name, expect;
+    std::function<bool(int polls_in_stitch)> stop;
+  };
+  // Polls in the stitch: after reading (1), features (2), matching (3), then per iteration of
+  // the bundle adjustment.
+  const std::vector<Case> cases = {
+      {"features", "stitch stopped after the features", [](int p) { return p >= 2; }},
+      {"adjust", "stitch stopped in the bundle adjustment", [](int p) { return p >= 5; }}};
+  for (const Case& c : cases) {
+    std::vector<std::string> log;
+    bool in_stitch = false;
+    int polls = 0;
+    RunOptions o;
+    o.out_dir = dir / c.name;
+    o.threads = 2;
+    o.log = [&](std::string_view line) {
+      log.emplace_back(line);
+      if (line.starts_with("stitch: ")) in_stitch = true;
+    };
+    o.should_stop = [&] { return in_stitch && c.stop(++polls); };
+    auto stopped = runJob(*job, o);
+    ASSERT_TRUE(stopped) << stopped.error().describe();
+    EXPECT_FALSE(stopped->completed) << c.name;
+    EXPECT_FALSE(fs::exists(dir / c.name / "panorama.exr")) << c.name;
+    const std::string want = c.expect + "; it runs again at the next start";
+    EXPECT_TRUE(
+        std::any_of(log.begin(), log.end(),
+                    [&](const std::string& l) { return l.find(want) != std::string::npos; }))
+        << c.name << ": no '" << want << "'";
+    RunOptions again;
+    again.out_dir = dir / c.name;
+    again.threads = 2;
+    auto done = runJob(*job, again);
+    ASSERT_TRUE(done) << done.error().describe();
+    EXPECT_TRUE(done->completed);
+    EXPECT_TRUE(fs::exists(dir / c.name / "panorama.exr")) << c.name;
+  }
+  EXPECT_TRUE(slurp(dir / "features/panorama.exr") == slurp(dir / "adjust/panorama.exr"));
+  fs::remove_all(dir);
+}
+
 TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
   const fs::path dir =
       fs::temp_directory_path() / ("relcam-staged-fault-" + std::to_string(::getpid()));

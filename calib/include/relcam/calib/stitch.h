@@ -86,6 +86,9 @@ struct StitchOptions {
   /// deterministic anyway.
   bool deterministic = true;
   std::function<void(const std::string&)> progress;
+  /// Polled between the stages and the bundle adjustment's iterations: true ends the stitch
+  /// with ECANCELED ("stitch stopped ..."), so SIGTERM need not wait for a whole stitch.
+  std::function<bool()> should_stop;
 };
 
 struct StitchShot {
