@@ -1,10 +1,12 @@
 // Speed against error for the relativistic core (issue: "Speed against error").
 //
 // In one run, per metric: time and right-hand-side evaluations per ray against the max error
-// (from the closed form, or from a tight-tolerance RKF78 run) for each integrator over
-// tolerances 1e-4 .. 1e-12; and per table budget (1, 0.1, 0.01 px at 1920 px over 60 deg) the
-// samples, build time and achieved error for uniform vs adaptive sampling and linear vs cubic.
-// Writes integrators.csv, tables.csv, speed_vs_error.png and REPORT.md into --out.
+// (from the closed form, or from a tight-tolerance general-tracer run) for each integrator over
+// tolerances 1e-4 .. 1e-12 (1 and 3 per decade), each ray alone (eval) and all rays in one
+// batch (evalMany: the warp integrates four rays at a time in lanes); and per table budget (1, 0.1,
+// 0.01 px at 1920 px over 60 deg) the samples, build time and achieved error for uniform vs
+// adaptive sampling and linear vs cubic. Writes integrators.csv, tables.csv, speed_vs_error.png and
+// REPORT.md into --out.
 //
 //   relcam_bench [--fast] [--out DIR]
 #include <fmt/format.h>
@@ -93,16 +95,22 @@ int main(int argc, char** argv) {
   std::filesystem::create_directories(out);
   const int nrays = fast ? 64 : 1024;
   const int repeats = fast ? 1 : 5;
-  const std::vector<double> tols =
-      fast ? std::vector<double>{1e-6, 1e-10}
-           : std::vector<double>{1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12};
+  std::vector<double> tols = {1e-6, 1e-10};
+  if (!fast) {
+    tols.clear();
+    for (int d = 4; d <= 12; ++d) {
+      tols.push_back(std::pow(10.0, -d));
+      if (d < 12) tols.push_back(3.0 * std::pow(10.0, -d - 1));
+    }
+  }
   const std::vector<double> budgets_px =
       fast ? std::vector<double>{1.0} : std::vector<double>{1.0, 0.1, 0.01};
 
-  std::string icsv = "metric,method,tolerance,us_per_ray,rhs_per_ray,max_error_rad,escaped\n";
+  std::string icsv =
+      "metric,method,tolerance,us_per_ray,us_per_ray_alone,rhs_per_ray,max_error_rad,escaped\n";
   struct Best {
     std::string method;
-    double tol = 0, us = 1e300, err = 0;
+    double tol = 0, us = 1e300, err = 0, us_alone = 0;
   };
   std::map<std::string, Best> best;  // fastest setting with max error <= 1e-8 rad, per metric
   for (const Case& c : cases()) {
@@ -116,7 +124,7 @@ int main(int argc, char** argv) {
     for (double t : th) ref.push_back((*ref_map)->eval(t));
     std::vector<std::pair<std::string, double>> methods;
     if (c.closed) methods.push_back({"closed-form", 1e-12});
-    for (const char* m : {"rk4", "dopri5", "rkf78"}) {
+    for (const char* m : {"rk4", "dopri5", "rkf78", "dop853"}) {
       for (double tol : tols) methods.push_back({m, tol});
     }
     if (c.p.kind != MetricKind::kMinkowski) {  // the general 8-variable tracer, for comparison
@@ -125,32 +133,51 @@ int main(int argc, char** argv) {
     for (const auto& [mname, tol] : methods) {
       auto map = makeAberrationMap(c.p, *parseMapMethod(mname), tol);
       if (!map) continue;
-      std::vector<double> per_ray;
+      std::vector<double> per_ray, per_ray_alone;
       double max_err = 0, evals = 0;
       int escaped = 0;
+      std::vector<RayResult> alone(th.size()), many(th.size());
       for (int rep = 0; rep < repeats; ++rep) {
-        evals = 0;
-        escaped = 0;
-        max_err = 0;
-        const auto t0 = Clock::now();
-        for (std::size_t i = 0; i < th.size(); ++i) {
-          const RayResult r = (*map)->eval(th[i]);
-          evals += r.rhs_evals;
-          if (r.escaped() && ref[i].escaped()) {
-            ++escaped;
-            max_err = std::max({max_err, std::abs(r.theta_src - ref[i].theta_src),
-                                std::abs(r.delta_phi - ref[i].delta_phi)});
-          }
-        }
+        auto t0 = Clock::now();
+        for (std::size_t i = 0; i < th.size(); ++i) alone[i] = (*map)->eval(th[i]);
+        per_ray_alone.push_back(
+            std::chrono::duration<double, std::micro>(Clock::now() - t0).count() / th.size());
+        t0 = Clock::now();
+        (*map)->evalMany(th, many);
         per_ray.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count() /
                           th.size());
       }
-      const double us = median(per_ray);
-      icsv += fmt::format("{},{},{:.0e},{:.3f},{:.1f},{:.3e},{}\n", c.name, mname, tol, us,
-                          evals / th.size(), max_err, escaped);
-      if (max_err <= 1e-8 && us < best[c.name].us) best[c.name] = {mname, tol, us, max_err};
-      std::fprintf(stderr, "%-28s %-12s tol %.0e: %8.2f us/ray %7.0f rhs/ray max err %.2e\n",
-                   c.name.c_str(), mname.c_str(), tol, us, evals / th.size(), max_err);
+      evals = 0;
+      for (std::size_t i = 0; i < th.size(); ++i) {
+        const RayResult& r = many[i];
+        const RayResult& a = alone[i];
+        // The batch must reproduce the single-ray results bit for bit.
+        const auto same = [](double x, double y) {
+          return x == y || (std::isnan(x) && std::isnan(y));
+        };
+        if (r.status != a.status || !same(r.theta_src, a.theta_src) ||
+            !same(r.delta_phi, a.delta_phi) || !same(r.freq_ratio, a.freq_ratio) ||
+            r.rhs_evals != a.rhs_evals) {
+          std::fprintf(stderr, "%s %s tol %.0e: evalMany differs from eval at theta %.17g\n",
+                       c.name.c_str(), mname.c_str(), tol, th[i]);
+          return 1;
+        }
+        evals += r.rhs_evals;
+        if (r.escaped() && ref[i].escaped()) {
+          ++escaped;
+          max_err = std::max({max_err, std::abs(r.theta_src - ref[i].theta_src),
+                              std::abs(r.delta_phi - ref[i].delta_phi)});
+        }
+      }
+      const double us = median(per_ray), us_alone = median(per_ray_alone);
+      icsv += fmt::format("{},{},{:.0e},{:.3f},{:.3f},{:.1f},{:.3e},{}\n", c.name, mname, tol, us,
+                          us_alone, evals / th.size(), max_err, escaped);
+      if (max_err <= 1e-8 && us < best[c.name].us) {
+        best[c.name] = {mname, tol, us, max_err, us_alone};
+      }
+      std::fprintf(stderr,
+                   "%-28s %-12s tol %.0e: %8.2f us/ray (%8.2f alone) %7.0f rhs/ray max err %.2e\n",
+                   c.name.c_str(), mname.c_str(), tol, us, us_alone, evals / th.size(), max_err);
     }
   }
 
@@ -226,6 +253,7 @@ int main(int argc, char** argv) {
       {"rk4", "#1b9e77", "rk4 (step doubling)"},
       {"dopri5", "#d95f02", "dopri5"},
       {"rkf78", "#7570b3", "rkf78"},
+      {"dop853", "#66a61e", "dop853"},
       {"geodesic-dopri5", "#e7298a", "geodesic-dopri5 (general tracer)"}};
   for (const Case& c : cases()) {
     script += fmt::format(
@@ -239,7 +267,7 @@ int main(int argc, char** argv) {
       if (!first) script += ", ";
       first = false;
       script += fmt::format(
-          "{} using ((strcol(1) eq '{}' && strcol(2) eq '{}') ? ($6 > 0 ? $6 : 1e-17) : NaN):4 "
+          "{} using ((strcol(1) eq '{}' && strcol(2) eq '{}') ? ($7 > 0 ? $7 : 1e-17) : NaN):4 "
           "with linespoints pt 7 lc rgb '{}' title '{}' noenhanced",
           q, c.name, m, st.color, st.label);
     }
@@ -260,10 +288,13 @@ int main(int argc, char** argv) {
       "deviations from the closed form (Minkowski, Schwarzschild, Kerr) or, for the warp, from "
       "the general affine tracer with Dormand-Prince at 1e-13 (independent of the warp's reduced "
       "coordinate-time path; the two agree to ~2e-11, the floor of the warp errors below). "
-      "rk4/dopri5/rkf78 integrate the reduced ODE for Kerr (Mino time) and the warp, the "
+      "rk4/dopri5/rkf78/dop853 integrate the reduced ODE for Kerr (Mino time) and the warp, the "
       "general tracer for Minkowski and Schwarzschild; geodesic-dopri5 is the general "
-      "8-variable tracer. Machine noise: shared 2-core VM, medians of repeats; compare ratios "
-      "within one run.\n\n",
+      "8-variable tracer. us/ray is the time per ray of one evalMany over all rays (the warp's "
+      "reduced path integrates four rays at a time in lock-step lanes, dopri5 and dop853; every "
+      "other path loops), us/ray alone that of eval one ray at a time; the bench checks that "
+      "both give the same results bit for bit. The targets use us/ray. Machine noise: shared "
+      "2-core VM, medians of repeats; compare ratios within one run.\n\n",
       nrays, repeats);
   // The issue's targets, judged from the figures below (single thread).
   {
@@ -277,9 +308,9 @@ int main(int argc, char** argv) {
       }
       const Best& b = it->second;
       rep += fmt::format(
-          "| <= 8 us per ray at <= 1e-8 rad | {} | {:.2f} us ({} tol {:.0e}, error {:.1e}) | {} "
-          "|\n",
-          c.name, b.us, b.method, b.tol, b.err, b.us <= 8.0 ? "met" : "MISS");
+          "| <= 8 us per ray at <= 1e-8 rad | {} | {:.2f} us ({} tol {:.0e}, error {:.1e}; "
+          "{:.2f} us one ray at a time) | {} |\n",
+          c.name, b.us, b.method, b.tol, b.err, b.us_alone, b.us <= 8.0 ? "met" : "MISS");
     }
     for (const auto& [name, b] : best) {
       if (name.rfind("schwarzschild", 0) == 0 && b.method == "closed-form") {
@@ -301,9 +332,9 @@ int main(int argc, char** argv) {
         "the Mino-time and Kerr-Schild tracers (Kerr).\n\n";
   }
   rep +=
-      "## Integrators\n\n| metric | method | tolerance | us/ray | rhs/ray | max error (rad) "
-      "|\n|---|---|---|---|---|---|\n";
-  rep += csvToMarkdownRows(icsv, 6);
+      "## Integrators\n\n| metric | method | tolerance | us/ray | us/ray alone | rhs/ray | max "
+      "error (rad) |\n|---|---|---|---|---|---|---|\n";
+  rep += csvToMarkdownRows(icsv, 7);
   rep +=
       "\n![speed against error](speed_vs_error.png)\n\n## Tables (1920 px over 60 deg)\n\n"
       "| metric | budget px | budget rad | sampling | interpolation | samples | evaluations | "

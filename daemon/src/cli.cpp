@@ -4,12 +4,14 @@
 #include <fmt/ostream.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <istream>
 #include <numbers>
 #include <ostream>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -69,8 +71,18 @@ int runMap(const MetricOptions& mo, std::istream& in, std::ostream& out, std::os
     thetas.push_back(v);
   }
   std::string buf = "theta_obs,theta_src,delta_phi,freq_ratio,status\n";
-  for (double th : thetas) {
-    const physics::RayResult r = (*map)->eval(th);
+  // In blocks: the map integrates many rays at once where it can (the warp's lanes), and the
+  // output streams out as it goes.
+  constexpr std::size_t kBlock = 256;
+  std::vector<physics::RayResult> rs(kBlock);
+  for (std::size_t i = 0; i < thetas.size(); ++i) {
+    const double th = thetas[i];
+    if (i % kBlock == 0) {
+      const std::size_t n = std::min(kBlock, thetas.size() - i);
+      (*map)->evalMany(std::span<const double>(thetas).subspan(i, n),
+                       std::span<physics::RayResult>(rs).first(n));
+    }
+    const physics::RayResult& r = rs[i % kBlock];
     buf += fmt::format("{},{},{},{},{}\n", num(th), num(r.theta_src), num(r.delta_phi),
                        num(r.freq_ratio), physics::rayStatusName(r.status));
     if (buf.size() > (1u << 16)) {

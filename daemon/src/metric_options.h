@@ -41,12 +41,13 @@ struct MetricOptions {
         "integrator local tolerance (rtol = atol) and read-off target, rad (default: map "
         "1e-11; lut 1e-4 of the budget, within [1e-13, 1e-9])");
     app.add_option("--integrator", integrator,
-                   "auto | closed-form | rk4 | dopri5 | rkf78 | geodesic-rk4 | geodesic-dopri5 | "
-                   "geodesic-rkf78. auto: closed form (minkowski, schwarzschild, kerr), else the "
-                   "reduced ODE (alcubierre: planar coordinate-time form, dopri5; kerr with "
-                   "rk4/dopri5/rkf78: Mino time); "
-                   "rk4/dopri5/rkf78 pick the integrator of that path; geodesic-* integrate the "
-                   "general 8-variable Hamiltonian through the Spacetime interface");
+                   "auto | closed-form | rk4 | dopri5 | rkf78 | dop853 | geodesic-rk4 | "
+                   "geodesic-dopri5 | geodesic-rkf78 | geodesic-dop853. auto: closed form "
+                   "(minkowski, schwarzschild, kerr), else the reduced ODE (alcubierre: planar "
+                   "coordinate-time form, dop853; kerr with rk4/dopri5/rkf78/dop853: Mino time); "
+                   "rk4/dopri5/rkf78/dop853 pick the integrator of that path (dop853: "
+                   "Dormand-Prince 8(5,3)); geodesic-* integrate the general 8-variable "
+                   "Hamiltonian through the Spacetime interface");
   }
 
   Expected<MetricParams> params() const {

@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <vector>
 
 #include "relcam/physics/alcubierre.h"
 #include "relcam/physics/kerr.h"
@@ -192,15 +193,68 @@ TEST(Alcubierre, PlanarPathMatchesGeneralTracer) {
       Alcubierre g(v, sigma, 1.0, 1e-12);
       AlcubierrePlane p(v, sigma, 1.0, 1e-12);
       for (double th : {0.0, 0.4, 1.2, 1.9, 2.4, 2.9}) {
-        // Two formulations (affine Hamiltonian, coordinate-time psi form), both with
-        // Dormand-Prince: Fehlberg's estimate under-reports on their quadrature components.
+        // Two formulations (affine Hamiltonian, coordinate-time psi form), with Dormand-Prince
+        // 5(4) and 8(5,3): Fehlberg's estimate under-reports on their quadrature components.
         const RayResult a = traceRay(g, th, tight(IntegratorKind::kDopri5, 1e-13));
-        const RayResult b = p.eval(th, tight(IntegratorKind::kDopri5, 1e-13));
-        ASSERT_EQ(a.status, b.status) << v << " " << sigma << " " << th;
-        if (!a.escaped()) continue;
-        EXPECT_NEAR(a.theta_src, b.theta_src, 2e-11) << v << " " << sigma << " " << th;
-        EXPECT_NEAR(a.freq_ratio, b.freq_ratio, 1e-10 * a.freq_ratio);
+        for (auto kind : {IntegratorKind::kDopri5, IntegratorKind::kDop853}) {
+          const RayResult b = p.eval(th, tight(kind, 1e-13));
+          ASSERT_EQ(a.status, b.status) << v << " " << sigma << " " << th;
+          if (!a.escaped()) continue;
+          EXPECT_NEAR(a.theta_src, b.theta_src, 2e-11)
+              << v << " " << sigma << " " << th << " " << integratorName(kind);
+          EXPECT_NEAR(a.freq_ratio, b.freq_ratio, 1e-10 * a.freq_ratio);
+        }
       }
+    }
+  }
+}
+
+TEST(Alcubierre, PlanarPathDoesNotStepOverSharpWalls) {
+  // physics.md's hazard: at sigma R >= 1000 an uncapped DOP853 jumped the wall and returned
+  // theta_src = theta_obs. The planar path (step cap 0.5/sigma in the wall, no event landing)
+  // must reproduce the thin-wall offsets of v = 0.5, 60 deg (0.075 .. 0.0012 deg) with both
+  // pairs at a loose tolerance, and the general tracer to within that tolerance.
+  const double expect[] = {0.075, 0.019, 0.0048, 0.0012};
+  const double sr[] = {32, 128, 512, 2048};
+  for (int i = 0; i < 4; ++i) {
+    const Alcubierre g(0.5, sr[i], 1.0, 1e-12);
+    const AlcubierrePlane p(0.5, sr[i], 1.0, 1e-8);
+    const RayResult a = traceRay(g, 60 * kPi / 180, tight(IntegratorKind::kDopri5, 1e-13));
+    for (auto kind : {IntegratorKind::kDopri5, IntegratorKind::kDop853}) {
+      const RayResult b = p.eval(60 * kPi / 180, tight(kind, 1e-8));
+      ASSERT_TRUE(b.escaped()) << sr[i];
+      const double off = (b.theta_src - 60 * kPi / 180) * 180 / kPi;
+      EXPECT_NEAR(std::abs(off), expect[i], 0.1 * expect[i]) << sr[i] << integratorName(kind);
+      EXPECT_NEAR(b.theta_src, a.theta_src, 1e-7) << sr[i] << integratorName(kind);
+    }
+  }
+}
+
+TEST(Alcubierre, ManyRaysInLanesEqualOneByOne) {
+  // evalMany runs the warp's rays four at a time in lock-step lanes (dopri5, dop853) or one by
+  // one (rk4, rkf78); either way the results are eval's, bit for bit, over the escaped rays,
+  // the horizon-hugging ones and the trapped rear (v = 2), with a count that is not a multiple
+  // of the lanes.
+  for (double v : {0.8, 2.0}) {
+    for (auto kind : {IntegratorKind::kDop853, IntegratorKind::kDopri5, IntegratorKind::kRk4}) {
+      const AlcubierrePlane p(v, 8.0, 1.0, 1e-10);
+      const IntegratorConfig cfg = tight(kind, 1e-10);
+      std::vector<double> th;
+      for (int i = 0; i <= 202; ++i) th.push_back(kPi * i / 202);
+      std::vector<RayResult> many(th.size());
+      p.evalMany(th, many, cfg);
+      int trapped = 0;
+      for (std::size_t i = 0; i < th.size(); ++i) {
+        const RayResult one = p.eval(th[i], cfg);
+        ASSERT_EQ(one.status, many[i].status) << v << " " << th[i];
+        trapped += !one.escaped();
+        EXPECT_EQ(one.rhs_evals, many[i].rhs_evals) << v << " " << th[i];
+        EXPECT_EQ(one.steps, many[i].steps);
+        if (!one.escaped()) continue;
+        EXPECT_EQ(one.theta_src, many[i].theta_src) << v << " " << th[i];
+        EXPECT_EQ(one.freq_ratio, many[i].freq_ratio) << v << " " << th[i];
+      }
+      EXPECT_EQ(trapped > 0, v > 1) << v;  // only the superluminal rear is trapped
     }
   }
 }

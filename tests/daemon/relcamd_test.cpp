@@ -463,7 +463,9 @@ TEST_F(RelcamdTest, HostileJobFilesFailClearlyAndTheDaemonKeepsServing) {
 }
 
 TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
-  constexpr int kFrames = 30;
+  // 60 frames: each kill lets the job advance 0-2 frames plus what renders during its random
+  // delay (2.3 frames a kill on a quiet machine), and 20 kills must land before the job ends.
+  constexpr int kFrames = 60;
   const std::string text = smallJob("crash", kFrames, 0, true);
   // The uninterrupted run.
   Relcamd ref(dir_ / "ref");
@@ -812,7 +814,10 @@ TEST_F(RelcamdTest, ARenderRunsBesideACaptureAndTheRigIsExclusive) {
   std::string a_when_r_done;
   const auto t0 = Clock::now();
   while (!d.wait(0.0) && secondsSince(t0) < 600) {
-    const std::string sa = d.status(a).value("status", ""), sb = d.status(b).value("status", "");
+    // b before a: b starts only after a has finished, so b seen running and then a seen
+    // running is a real overlap (the other order could see a's last moment and b's first).
+    const std::string sb = d.status(b).value("status", "");
+    const std::string sa = d.status(a).value("status", "");
     overlap = overlap || (sa == "running" && sb == "running");
     const std::string sr = d.status(r).value("status", "");
     if (sr == "running" && sa == "running") beside = true;

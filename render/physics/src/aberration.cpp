@@ -17,23 +17,31 @@ std::string_view mapMethodName(MapMethod m) {
     case MapMethod::kRk4: return "rk4";
     case MapMethod::kDopri5: return "dopri5";
     case MapMethod::kRkf78: return "rkf78";
+    case MapMethod::kDop853: return "dop853";
     case MapMethod::kGeodesicRk4: return "geodesic-rk4";
     case MapMethod::kGeodesicDopri5: return "geodesic-dopri5";
     case MapMethod::kGeodesicRkf78: return "geodesic-rkf78";
+    case MapMethod::kGeodesicDop853: return "geodesic-dop853";
   }
   return "auto";
 }
 
 Expected<MapMethod> parseMapMethod(std::string_view name) {
-  for (MapMethod m : {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4, MapMethod::kDopri5,
-                      MapMethod::kRkf78, MapMethod::kGeodesicRk4, MapMethod::kGeodesicDopri5,
-                      MapMethod::kGeodesicRkf78}) {
+  for (MapMethod m :
+       {MapMethod::kAuto, MapMethod::kClosedForm, MapMethod::kRk4, MapMethod::kDopri5,
+        MapMethod::kRkf78, MapMethod::kDop853, MapMethod::kGeodesicRk4, MapMethod::kGeodesicDopri5,
+        MapMethod::kGeodesicRkf78, MapMethod::kGeodesicDop853}) {
     if (name == mapMethodName(m)) return m;
   }
   return fail(ErrorCode::kInvalidArgument,
               fmt::format("unknown integrator '{}' (expected auto, closed-form, rk4, dopri5, "
-                          "rkf78, geodesic-rk4, geodesic-dopri5 or geodesic-rkf78)",
+                          "rkf78, dop853, geodesic-rk4, geodesic-dopri5, geodesic-rkf78 or "
+                          "geodesic-dop853)",
                           name));
+}
+
+void AberrationMap::evalMany(std::span<const double> theta_obs, std::span<RayResult> out) const {
+  for (std::size_t i = 0; i < theta_obs.size(); ++i) out[i] = eval(theta_obs[i]);
 }
 
 namespace {
@@ -97,6 +105,13 @@ class ReducedOdeMap final : public AberrationMap {
   [[nodiscard]] RayResult eval(double theta_obs) const override {
     return path_.eval(theta_obs, cfg_);
   }
+  void evalMany(std::span<const double> theta_obs, std::span<RayResult> out) const override {
+    if constexpr (requires { path_.evalMany(theta_obs, out, cfg_); }) {
+      path_.evalMany(theta_obs, out, cfg_);
+    } else {
+      AberrationMap::evalMany(theta_obs, out);
+    }
+  }
   [[nodiscard]] std::optional<double> criticalAngle() const override { return critical_; }
   [[nodiscard]] std::string method() const override {
     return std::string(integratorName(cfg_.kind));
@@ -153,7 +168,7 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
   const bool has_closed = params.kind != MetricKind::kAlcubierre;
   if (method == MapMethod::kClosedForm && !has_closed) {
     return fail(ErrorCode::kUnsupported,
-                fmt::format("metric {} has no closed form; use rk4, dopri5 or rkf78",
+                fmt::format("metric {} has no closed form; use rk4, dopri5, rkf78 or dop853",
                             metricKindName(params.kind)));
   }
   if (method == MapMethod::kAuto || method == MapMethod::kClosedForm) {
@@ -167,17 +182,19 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
       return std::make_unique<KerrClosedForm>(params, tolerance);
     }
   }
-  // Default integrator of the reduced paths, chosen by bench/REPORT.md: Dormand-Prince.
+  // Default integrators, chosen by bench/REPORT.md: Dormand-Prince 8(5,3) for the warp (at its
+  // tolerances, 1e-9 and below, the fastest for a given error), 5(4) for Kerr's Mino-time path.
   // Fehlberg 7(8)'s error estimate is blind to pure-quadrature components (phi_BL for Kerr,
   // ln eps and the position for the warp), so its error exceeds its tolerance there.
-  IntegratorKind kind = params.kind == MetricKind::kKerr || params.kind == MetricKind::kAlcubierre
-                            ? IntegratorKind::kDopri5
-                            : IntegratorKind::kRkf78;
+  IntegratorKind kind = params.kind == MetricKind::kAlcubierre ? IntegratorKind::kDop853
+                        : params.kind == MetricKind::kKerr     ? IntegratorKind::kDopri5
+                                                               : IntegratorKind::kRkf78;
   bool general = false;
   switch (method) {
     case MapMethod::kRk4: kind = IntegratorKind::kRk4; break;
     case MapMethod::kDopri5: kind = IntegratorKind::kDopri5; break;
     case MapMethod::kRkf78: kind = IntegratorKind::kRkf78; break;
+    case MapMethod::kDop853: kind = IntegratorKind::kDop853; break;
     case MapMethod::kGeodesicRk4:
       kind = IntegratorKind::kRk4;
       general = true;
@@ -188,6 +205,10 @@ Expected<std::unique_ptr<AberrationMap>> makeAberrationMap(const MetricParams& p
       break;
     case MapMethod::kGeodesicRkf78:
       kind = IntegratorKind::kRkf78;
+      general = true;
+      break;
+    case MapMethod::kGeodesicDop853:
+      kind = IntegratorKind::kDop853;
       general = true;
       break;
     default: break;

@@ -95,13 +95,32 @@ class Builder {
     ++evals_;
     return map_.eval(theta);
   }
+  /// Many independent rays at once (the map may integrate them in lanes).
+  std::vector<RayResult> evalMany(const std::vector<double>& theta) {
+    evals_ += theta.size();
+    std::vector<RayResult> out(theta.size());
+    map_.evalMany(theta, out);
+    return out;
+  }
   [[nodiscard]] std::uint64_t evaluations() const { return evals_; }
 
-  /// Sample at x; derivatives by central (or one-sided at segment ends) differences.
+  /// Sample at x; derivatives by central (or one-sided at segment ends) differences. The ray at
+  /// x (unless known) and the two derivative probes go in one batch.
   Expected<LutSample> sample(const LutSegment& seg, double x, bool derivs, double x_lo, double x_hi,
                              const RayResult* known = nullptr) {
     const double th = thetaOf(seg, x);
-    const RayResult r = known != nullptr ? *known : eval(th);
+    const double h = kDerivStep * std::max(1.0, std::abs(x) * 0.1);
+    const bool central = x - h >= x_lo && x + h <= x_hi;
+    const double sg = (x - h < x_lo) ? 1.0 : -1.0;  // one-sided into the segment
+    const double xp1 = central ? x + h : x + sg * h, xp2 = central ? x - h : x + sg * 2 * h;
+    std::vector<double> rays;
+    if (known == nullptr) rays.push_back(th);
+    if (derivs) {
+      rays.push_back(thetaOf(seg, xp1));
+      rays.push_back(thetaOf(seg, xp2));
+    }
+    const std::vector<RayResult> got = evalMany(rays);
+    const RayResult r = known != nullptr ? *known : got[0];
     if (!r.escaped()) {
       return fail(ErrorCode::kNumerical,
                   fmt::format("ray at theta_obs={:.17g} inside an escaped segment [{:.17g}, "
@@ -115,9 +134,8 @@ class Builder {
     s.delta_phi = r.delta_phi;
     s.log_ratio = std::log(r.freq_ratio);
     if (!derivs) return s;
-    const double h = kDerivStep * std::max(1.0, std::abs(x) * 0.1);
-    auto at = [&](double xx) -> Expected<Value> {
-      const RayResult q = eval(thetaOf(seg, xx));
+    auto at = [&](std::size_t k, double xx) -> Expected<Value> {
+      const RayResult& q = got[(known == nullptr ? 1 : 0) + k];
       if (!q.escaped()) {
         return fail(
             ErrorCode::kNumerical,
@@ -126,18 +144,14 @@ class Builder {
       return Value{q.theta_src, q.delta_phi, std::log(q.freq_ratio)};
     };
     const Value v0{s.theta_src, s.delta_phi, s.log_ratio};
-    if (x - h >= x_lo && x + h <= x_hi) {
-      auto p = at(x + h), m = at(x - h);
-      if (!p) return std::unexpected(p.error());
-      if (!m) return std::unexpected(m.error());
-      s.d_src = (p->src - m->src) / (2 * h);
-      s.d_phi = (p->phi - m->phi) / (2 * h);
-      s.d_log_ratio = (p->lr - m->lr) / (2 * h);
+    auto p1 = at(0, xp1), p2 = at(1, xp2);
+    if (!p1) return std::unexpected(p1.error());
+    if (!p2) return std::unexpected(p2.error());
+    if (central) {
+      s.d_src = (p1->src - p2->src) / (2 * h);
+      s.d_phi = (p1->phi - p2->phi) / (2 * h);
+      s.d_log_ratio = (p1->lr - p2->lr) / (2 * h);
     } else {
-      const double sg = (x - h < x_lo) ? 1.0 : -1.0;  // one-sided into the segment
-      auto p1 = at(x + sg * h), p2 = at(x + sg * 2 * h);
-      if (!p1) return std::unexpected(p1.error());
-      if (!p2) return std::unexpected(p2.error());
       s.d_src = sg * (-3 * v0.src + 4 * p1->src - p2->src) / (2 * h);
       s.d_phi = sg * (-3 * v0.phi + 4 * p1->phi - p2->phi) / (2 * h);
       s.d_log_ratio = sg * (-3 * v0.lr + 4 * p1->lr - p2->lr) / (2 * h);
@@ -194,14 +208,26 @@ class Builder {
                       bool fix) {
     int failures = 0;
     std::vector<LutSample> added;
+    // Every check point of the pass in one batch: they are independent rays.
+    std::vector<std::size_t> at;  // the intervals checked
+    std::vector<double> xs_all, th_all;
     for (std::size_t i = 0; i + 1 < v.size(); ++i) {
       if (std::abs(v[i + 1].theta_obs - v[i].theta_obs) < kMinWidth) continue;
+      at.push_back(i);
+      for (int j = 0; j < 2; ++j) {
+        xs_all.push_back(v[i].x + (v[i + 1].x - v[i].x) * (j + 1) / 3.0);
+        th_all.push_back(thetaOf(seg, xs_all.back()));
+      }
+    }
+    const std::vector<RayResult> rs_all = evalMany(th_all);
+    for (std::size_t n = 0; n < at.size(); ++n) {
+      const std::size_t i = at[n];
       bool bad = false;
       double xs[2];
       RayResult rs[2];
       for (int j = 0; j < 2; ++j) {
-        xs[j] = v[i].x + (v[i + 1].x - v[i].x) * (j + 1) / 3.0;
-        rs[j] = eval(thetaOf(seg, xs[j]));
+        xs[j] = xs_all[2 * n + j];
+        rs[j] = rs_all[2 * n + j];
         ++check_points_;
         double e = 0, er = 0;
         const double rel = relError(v[i], v[i + 1], xs[j], rs[j], &e, &er);
@@ -299,9 +325,10 @@ Expected<AberrationTable> AberrationTable::build(const AberrationMap& map,
   constexpr int kGrid = 65;
   std::vector<double> th(kGrid);
   std::vector<RayStatus> st(kGrid);
-  for (int i = 0; i < kGrid; ++i) {
-    th[i] = kPi * i / (kGrid - 1);
-    st[i] = B.eval(th[i]).status;
+  for (int i = 0; i < kGrid; ++i) th[i] = kPi * i / (kGrid - 1);
+  {
+    const std::vector<RayResult> rs = B.evalMany(th);
+    for (int i = 0; i < kGrid; ++i) st[i] = rs[static_cast<std::size_t>(i)].status;
   }
   const std::optional<double> tc = map.criticalAngle();
   std::vector<LutSegment> segs;

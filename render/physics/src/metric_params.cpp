@@ -78,12 +78,14 @@ std::string_view integratorName(IntegratorKind k) {
     case IntegratorKind::kRk4: return "rk4";
     case IntegratorKind::kDopri5: return "dopri5";
     case IntegratorKind::kRkf78: return "rkf78";
+    case IntegratorKind::kDop853: return "dop853";
   }
   return "rkf78";
 }
 
 Expected<IntegratorKind> parseIntegrator(std::string_view name) {
-  for (IntegratorKind k : {IntegratorKind::kRk4, IntegratorKind::kDopri5, IntegratorKind::kRkf78}) {
+  for (IntegratorKind k : {IntegratorKind::kRk4, IntegratorKind::kDopri5, IntegratorKind::kRkf78,
+                           IntegratorKind::kDop853}) {
     if (name == integratorName(k)) return k;
   }
   return fail(ErrorCode::kInvalidArgument, fmt::format("unknown integrator '{}'", name));

@@ -1,5 +1,6 @@
 #include "relcam/daemon/cli.h"
 
+#include <fmt/format.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -89,9 +90,51 @@ TEST(Cli, IntegratorsAgreeOnTheWarp) {
   auto b = run({"map", "--metric", "alcubierre", "--v", "2", "--integrator", "dopri5",
                 "--tolerance", "1e-12"},
                in);
+  auto c = run({"map", "--metric", "alcubierre", "--v", "2", "--integrator", "dop853",
+                "--tolerance", "1e-12"},
+               in);
   ASSERT_EQ(a.rc, 0) << a.err;
   ASSERT_EQ(b.rc, 0) << b.err;
+  ASSERT_EQ(c.rc, 0) << c.err;
   EXPECT_THAT(a.out, HasSubstr("1.5707963267948966,1.5707963267948966,0,1"));
+  EXPECT_THAT(c.out, HasSubstr("1.5707963267948966,1.5707963267948966,0,1"));
+  // The two Dormand-Prince pairs agree on theta_src (second column) to 1e-10.
+  auto column = [](const std::string& csv, int col) {
+    std::vector<double> v;
+    std::istringstream s(csv);
+    std::string line;
+    std::getline(s, line);  // header
+    while (std::getline(s, line)) {
+      std::istringstream f(line);
+      std::string x;
+      for (int k = 0; k <= col; ++k) std::getline(f, x, ',');
+      v.push_back(std::stod(x));
+    }
+    return v;
+  };
+  const auto sb = column(b.out, 1), sc = column(c.out, 1);
+  ASSERT_EQ(sb.size(), 3u);
+  ASSERT_EQ(sc.size(), 3u);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(sb[i], sc[i], 1e-10) << i;
+}
+
+TEST(Cli, MapBatchesLongInputWithTheSameResults) {
+  // 600 rays cross the 256-ray blocks in which map evaluates (the warp's lanes); every line
+  // equals the line that a run with that ray alone prints.
+  std::string in;
+  for (int i = 0; i < 600; ++i) in += fmt::format("{:.17g}\n", 3.14159 * i / 599.0);
+  auto all = run({"map", "--metric", "alcubierre", "--v", "2"}, in);
+  ASSERT_EQ(all.rc, 0) << all.err;
+  std::vector<std::string> lines;
+  std::istringstream s(all.out);
+  for (std::string l; std::getline(s, l);) lines.push_back(l);
+  ASSERT_EQ(lines.size(), 601u);
+  for (int i : {0, 255, 256, 257, 511, 512, 599}) {
+    auto one = run({"map", "--metric", "alcubierre", "--v", "2"},
+                   fmt::format("{:.17g}\n", 3.14159 * i / 599.0));
+    ASSERT_EQ(one.rc, 0) << one.err;
+    EXPECT_THAT(one.out, HasSubstr(lines[static_cast<std::size_t>(i) + 1] + "\n")) << i;
+  }
 }
 
 TEST(Cli, HelpExplainsUnits) {

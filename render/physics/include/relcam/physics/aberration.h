@@ -9,6 +9,7 @@
 
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 
@@ -25,13 +26,16 @@ enum class MapMethod {
   kRk4,             ///< reduced ODE (general tracer where none) with RK4 + step doubling
   kDopri5,          ///< reduced ODE (general tracer where none) with Dormand-Prince 5(4)
   kRkf78,           ///< reduced ODE (general tracer where none) with Fehlberg 7(8)
+  kDop853,          ///< reduced ODE (general tracer where none) with Dormand-Prince 8(5,3)
   kGeodesicRk4,     ///< general 8-variable Hamiltonian tracer, RK4 + step doubling
   kGeodesicDopri5,  ///< general tracer, Dormand-Prince 5(4)
   kGeodesicRkf78,   ///< general tracer, Fehlberg 7(8)
+  kGeodesicDop853,  ///< general tracer, Dormand-Prince 8(5,3)
 };
 
 [[nodiscard]] std::string_view mapMethodName(MapMethod m);
-/// Accepts auto, closed-form, rk4, dopri5, rkf78, geodesic-rk4, geodesic-dopri5, geodesic-rkf78.
+/// Accepts auto, closed-form, rk4, dopri5, rkf78, dop853 and geodesic- followed by one of the
+/// four integrators.
 [[nodiscard]] Expected<MapMethod> parseMapMethod(std::string_view name);
 
 class AberrationMap {
@@ -39,6 +43,9 @@ class AberrationMap {
   virtual ~AberrationMap() = default;
   /// g at theta_obs in [0, pi] (radians).
   [[nodiscard]] virtual RayResult eval(double theta_obs) const = 0;
+  /// eval for each of theta_obs into out (the same size): the same results, and where a path
+  /// integrates rays in lanes (the warp) about twice the throughput. The default loops.
+  virtual void evalMany(std::span<const double> theta_obs, std::span<RayResult> out) const;
   /// Closed-form escape edge, when one exists.
   [[nodiscard]] virtual std::optional<double> criticalAngle() const { return std::nullopt; }
   /// The method actually used, e.g. "closed-form" or "rkf78".

@@ -11,6 +11,9 @@
 // distance where v f < tolerance/100 and the ray moves outward; there
 // nu_obs/nu_src = 1/(k_t - v k_xi).
 
+#include <array>
+#include <span>
+
 #include "relcam/physics/integrator.h"
 #include "relcam/physics/ray.h"
 #include "relcam/physics/spacetime.h"
@@ -54,15 +57,23 @@ class Alcubierre final : public Spacetime {
 };
 
 /// The reduced path for the warp: every ray stays in the plane (a, n); physics.md's
-/// independent coordinate-time form (xi, y, psi, ln eps), integrated backward in t, with the
-/// same step cap, straight-line start, trap (ratio < 1e-12) and escape rules as Alcubierre
-/// (the affine Hamiltonian form, which stays the general path and the check).
+/// independent coordinate-time form (xi, y, (cos psi, sin psi), ln eps), integrated backward in
+/// t, with the same step cap, straight-line start, trap (ratio < 1e-12) and escape rules as
+/// Alcubierre (the affine Hamiltonian form, which stays the general path and the check).
 class AlcubierrePlane {
  public:
   AlcubierrePlane(double v, double sigma, double radius, double tolerance = 1e-12);
   [[nodiscard]] RayResult eval(double theta_obs, const IntegratorConfig& cfg) const;
+  /// eval for many rays at once (out.size() == theta_obs.size()), in the integrator's lanes:
+  /// the same results, about twice the throughput.
+  void evalMany(std::span<const double> theta_obs, std::span<RayResult> out,
+                const IntegratorConfig& cfg) const;
 
  private:
+  [[nodiscard]] std::array<double, 5> start(double theta_obs, double& h0) const;
+  [[nodiscard]] RayResult finish(Flight fl, const std::array<double, 5>& y,
+                                 const IntegrationStats& st) const;
+
   double v_, sigma_, radius_, tanh_sr_, r_esc_;
 };
 

@@ -73,7 +73,7 @@ struct LutSample {
 /// What the builder records about itself (the file header).
 struct LutInfo {
   MetricParams params;
-  std::string method;    ///< closed-form, rk4, dopri5, rkf78
+  std::string method;    ///< closed-form, rk4, dopri5, rkf78, dop853
   double tolerance = 0;  ///< integrator tolerance
   LutBuildOptions options;
   std::uint64_t evaluations = 0;  ///< map evaluations spent (build + check)
