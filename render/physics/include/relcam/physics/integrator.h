@@ -453,7 +453,7 @@ Flight integrate(Sys& sys, std::array<double, N>& y, double h0, const Integrator
   using S = detail::State<N>;
   const double exponent = -1.0 / (detail::errorOrder(cfg.kind) + 1.0);
   constexpr bool kEvent = detail::hasEvent<Sys, S>();
-  auto event = [&sys](const S& p) {
+  auto event = [&](const S& p) {
     if constexpr (kEvent) {
       return sys.event(p);
     } else {
