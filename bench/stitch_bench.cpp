@@ -15,10 +15,9 @@
 //   DIR/relcam.exr, DIR/truth.exr   with --panoramas 1: relcam's panorama and the truth (for
 //                       inspection; linear float, alpha = coverage)
 //   DIR/relcam.pto      the solved stitch as a Hugin project, as calib::writePto writes it
-//   DIR/relcam-refit.pto  the same with the lens refitted here to Hugin's model with its field of
-//                       view free (writePto keeps v at the calibration's fx and fits only a, b,
-//                       c, but Hugin's polynomial leaves the radius at R = 1 unchanged, so the
-//                       scale there must come from v: HuginLens); relcam.json has both misfits
+//   DIR/relcam-refit.pto  the same with the lens refitted here by calib::fitHuginLens (since
+//                       writePto fits v, a, b, c itself, the same lens as relcam.pto's; kept
+//                       for stitch_bench.py's variants); relcam.json has both misfits
 //   DIR/predicted.pto   relcam-refit.pto with every rotation reset to the rig model's prediction
 //                       from the commanded angles and no control points: where a Hugin run that
 //                       knows the calibration starts
@@ -387,111 +386,6 @@ std::string rotatedPto(const std::string& pto, const Eigen::Matrix3d& g) {
 /// fisheye) of horizontal field v, then the radial correction r_src = (a R^3 + b R^2 + c R + 1 -
 /// a - b - c) r with R = r / (half the shorter side): at R = 1 the radius is unchanged, so the
 /// scale there belongs to v, not to the polynomial.
-struct HuginLens {
-  double v_deg = 0, a = 0, b = 0, c = 0;
-  double rms_px = 0, max_px = 0;  ///< radial misfit against the lens over the image
-};
-
-/// Radial misfit of a Hugin lens against `l`: for ideal coordinates u (tan of the ray's angle
-/// for the rectilinear projection, the angle for the fisheye) out to the image corner, the
-/// distorted radius (mean over 8 azimuths, so fx != fy and tangential terms average out) against
-/// Hugin's. With `fit`, a, b, c are fitted by least squares (weight u, the area) for the given
-/// v; returns the lens with its misfit.
-HuginLens huginMisfit(const lens::Lens& l, int w, int h, HuginLens hl, bool fit) {
-  const bool fisheye = l.model == lens::Lens::Model::kFisheye;
-  const double half_diag = 0.5 * std::hypot(w, h), r0 = 0.5 * std::min(w, h);
-  const double f_h =
-      fisheye ? 0.5 * w / (0.5 * degToRad(hl.v_deg)) : 0.5 * w / std::tan(0.5 * degToRad(hl.v_deg));
-  const Eigen::Vector2d pp = l.centre();
-  struct Sample {
-    double u, r_true;
-  };
-  std::vector<Sample> samples;
-  const double du = fisheye ? degToRad(0.25) : 0.004;
-  for (double u = du;; u += du) {
-    const double theta = fisheye ? u : std::atan(u);
-    if (theta >= degToRad(89.0)) break;
-    double r = 0;
-    int n = 0;
-    for (int k = 0; k < 8; ++k) {
-      const double phi = k * std::numbers::pi / 4;
-      const Eigen::Vector3d ray(std::cos(theta), -std::sin(theta) * std::cos(phi),
-                                -std::sin(theta) * std::sin(phi));
-      if (auto p = l.project(ray)) {
-        r += (*p - pp).norm();
-        ++n;
-      }
-    }
-    if (n < 8) break;
-    samples.push_back({u, r / n});
-    if (r / n > half_diag) break;
-  }
-  auto row = [&](double u) {
-    const double rh = f_h * u, big_r = rh / r0;
-    return Eigen::Vector3d(rh * (big_r * big_r * big_r - 1), rh * (big_r * big_r - 1),
-                           rh * (big_r - 1));
-  };
-  if (fit) {
-    Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
-    Eigen::Vector3d atb = Eigen::Vector3d::Zero();
-    for (const auto& s : samples) {
-      const Eigen::Vector3d x = row(s.u);
-      ata += s.u * x * x.transpose();
-      atb += s.u * x * (s.r_true - f_h * s.u);
-    }
-    const Eigen::Vector3d abc = ata.ldlt().solve(atb);
-    hl.a = abc.x();
-    hl.b = abc.y();
-    hl.c = abc.z();
-  }
-  double se = 0, sw = 0;
-  hl.max_px = 0;
-  for (const auto& s : samples) {
-    const double e = f_h * s.u + row(s.u).dot(Eigen::Vector3d(hl.a, hl.b, hl.c)) - s.r_true;
-    se += s.u * e * e;
-    sw += s.u;
-    hl.max_px = std::max(hl.max_px, std::abs(e));
-  }
-  hl.rms_px = sw > 0 ? std::sqrt(se / sw) : 0;
-  return hl;
-}
-
-/// The Hugin lens closest to `l`: v by golden-section search (a, b, c by least squares for each
-/// v), minimising the weighted RMS radial misfit.
-HuginLens fitHuginLens(const lens::Lens& l, int w, int h) {
-  const bool fisheye = l.model == lens::Lens::Model::kFisheye;
-  const double f0 = fisheye ? l.fisheye.f : l.brown.fx;
-  auto v_of = [&](double f) {
-    return fisheye ? radToDeg(w / f) : radToDeg(2.0 * std::atan(0.5 * w / f));
-  };
-  auto cost = [&](double f) {
-    HuginLens hl;
-    hl.v_deg = v_of(f);
-    return huginMisfit(l, w, h, hl, true).rms_px;
-  };
-  double lo = 0.7 * f0, hi = 1.3 * f0;
-  const double g = 0.5 * (std::sqrt(5.0) - 1);
-  double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), c1 = cost(x1), c2 = cost(x2);
-  for (int it = 0; it < 100 && hi - lo > 1e-9 * f0; ++it) {
-    if (c1 < c2) {
-      hi = x2;
-      x2 = x1;
-      c2 = c1;
-      x1 = hi - g * (hi - lo);
-      c1 = cost(x1);
-    } else {
-      lo = x1;
-      x1 = x2;
-      c1 = c2;
-      x2 = lo + g * (hi - lo);
-      c2 = cost(x2);
-    }
-  }
-  HuginLens hl;
-  hl.v_deg = v_of(0.5 * (lo + hi));
-  return huginMisfit(l, w, h, hl, true);
-}
-
 json toJson(const HuginLens& l) {
   return {{"v", l.v_deg}, {"a", l.a},           {"b", l.b},
           {"c", l.c},     {"rms_px", l.rms_px}, {"max_px", l.max_px}};

@@ -8,6 +8,7 @@ function(relcam_add_test name)
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main GTest::gmock
                                         relcam_warnings)
   target_compile_definitions(${name} PRIVATE RELCAM_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_FUNCTION_LIST_DIR})  # support/
   gtest_discover_tests(${name} PROPERTIES LABELS "${T_LABELS}" ENVIRONMENT "${T_ENV}"
                        DISCOVERY_TIMEOUT 60)
 endfunction()

@@ -13,11 +13,14 @@
 
 #include "relcam/calib/calibration_file.h"
 #include "relcam/calib/features.h"
+#include "relcam/calib/intrinsics.h"
+#include "relcam/calib/live_view.h"
 #include "relcam/calib/rig_calibration.h"
 #include "relcam/calib/stitch.h"
 #include "relcam/calib/synthetic.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/rig/capture_set.h"
+#include "relcam/rig/rig_config.h"
 #include "relcam/rig/sim_scene.h"
 
 namespace relcam::calib {
@@ -40,6 +43,7 @@ struct CommonOptions {
   double threshold_mm = 0.5;
   double range_mm = 0;
   std::string range_at;
+  std::string intrinsics;
 };
 
 void addCommon(CLI::App* app, CommonOptions& o) {
@@ -83,11 +87,16 @@ void addCommon(CLI::App* app, CommonOptions& o) {
   app->add_option("--threshold-mm", o.threshold_mm,
                   "offsets below this are 'on the axes' in the advice and in verify")
       ->capture_default_str();
+  app->add_option("--intrinsics", o.intrinsics,
+                  "a lens calibrated beforehand (relcam-calib intrinsics --out): the solve "
+                  "starts from it and holds it (--free NAME refines a parameter of it)")
+      ->check(CLI::ExistingFile);
 }
 
 Expected<void> applyFreeFix(const CommonOptions& c, RigCalibrationOptions& opt) {
   const auto lens_names = lensParamNames(opt.initial_lens.model);
-  opt.lens_free = defaultLensFree(opt.initial_lens.model);
+  opt.lens_free = c.intrinsics.empty() ? defaultLensFree(opt.initial_lens.model)
+                                       : std::vector<bool>(lens_names.size(), false);
   auto set = [&](const std::string& name, bool value) -> Expected<void> {
     const auto& kn = kinematicParamNames();
     for (std::size_t i = 0; i < kn.size(); ++i) {
@@ -189,6 +198,22 @@ struct Prepared {
   RigCalibrationOptions options;
 };
 
+/// --intrinsics: the lens of a board calibration, for images of the capture's size.
+Expected<void> useIntrinsics(const CommonOptions& c, int width, int height, lens::Lens& lens,
+                             std::ostream& err) {
+  if (c.intrinsics.empty()) return {};
+  auto cal = readCalibration(c.intrinsics);
+  if (!cal) return std::unexpected(cal.error());
+  if (cal->width != width || cal->height != height) {
+    return fail(ErrorCode::kInvalidArgument,
+                fmt::format("--intrinsics {}: calibrated for {}x{} images, the capture's are {}x{}",
+                            c.intrinsics, cal->width, cal->height, width, height));
+  }
+  lens = cal->lens;
+  err << "lens from " << c.intrinsics << " (held)\n";
+  return {};
+}
+
 Expected<Prepared> prepare(const CommonOptions& c, std::ostream& err) {
   const fs::path dir = c.dir;
   err << "reading " << (dir / rig::kCaptureJson).string() << "\n";
@@ -219,6 +244,9 @@ Expected<Prepared> prepare(const CommonOptions& c, std::ostream& err) {
     opt.initial_lens = model == lens::Lens::Model::kFisheye
                            ? lens::Lens::equidistant(width, height, hfov * std::numbers::pi / 180)
                            : lens::Lens::pinhole(width, height, hfov * std::numbers::pi / 180);
+    if (auto r = useIntrinsics(c, width, height, opt.initial_lens, err); !r) {
+      return std::unexpected(r.error());
+    }
     FeatureOptions fo;
     fo.progress = [&err](const std::string& m) { err << m << "\n"; };
     auto in = imageObservations(dir, *set, opt.initial_lens, fo);
@@ -249,6 +277,9 @@ Expected<Prepared> prepare(const CommonOptions& c, std::ostream& err) {
                          : lens::Lens::pinhole(width, height, hfov * std::numbers::pi / 180);
   if (truth->lens.model == lens::Lens::Model::kFisheye) {
     opt.initial_lens.fisheye.max_theta = truth->lens.fisheye.max_theta;
+  }
+  if (auto r = useIntrinsics(c, width, height, opt.initial_lens, err); !r) {
+    return std::unexpected(r.error());
   }
   rig::SceneOptions so;
   so.width = truth->width;
@@ -286,7 +317,9 @@ Expected<Prepared> prepare(const CommonOptions& c, std::ostream& err) {
 void report(const RigCalibration& cal, double threshold_mm, std::ostream& out) {
   std::array<double, kKinParams> k;
   cal.kinematics.toArray(k.data());
-  out << "kinematics:\n";
+  const bool any_kin = std::find(cal.kinematics_free.begin(), cal.kinematics_free.end(), true) !=
+                       cal.kinematics_free.end();
+  out << (any_kin ? "kinematics:\n" : "kinematics: all held (the nominal head)\n");
   for (std::size_t i = 0; i < k.size(); ++i) {
     if (!cal.kinematics_free[i]) continue;
     out << fmt::format("  {:32} {:12.6g} +- {:.3g}\n", kinematicParamNames()[i], k[i],
@@ -303,9 +336,10 @@ void report(const RigCalibration& cal, double threshold_mm, std::ostream& out) {
   const Residuals& r = cal.residuals;
   out << fmt::format(
       "residuals: RMS {:.3f} px, median {:.3f} px, max {:.3f} px over {} observations of {} "
-      "tracks in {} shots ({} outliers dropped); solved in {:.2f} s\n",
+      "tracks in {} shots ({} outliers dropped){}\n",
       r.rms_px, r.median_px, r.max_px, r.observations, r.tracks, r.shots, r.outliers,
-      cal.solve_seconds);
+      cal.solve_seconds > 0 ? fmt::format("; solved in {:.2f} s", cal.solve_seconds)
+                            : std::string());  // (a file does not keep the time)
   for (const auto& d : cal.diagnostics) out << "warning: " << d << "\n";
   out << plateAdvice(cal, threshold_mm) << "\n";
 }
@@ -407,6 +441,342 @@ int runStitch(StitchCli& c, std::ostream& out, std::ostream& err) {
   return c.strict && !r->diagnostics.empty() ? 3 : 0;
 }
 
+Expected<BoardSpec> parseBoard(const std::string& text, double square_mm) {
+  BoardSpec b;
+  char x = 0;
+  char extra = 0;
+  if (std::sscanf(text.c_str(), "%d%c%d%c", &b.cols, &x, &b.rows, &extra) != 3 ||
+      (x != 'x' && x != 'X') || b.cols < 2 || b.rows < 2 || b.cols > 100 || b.rows > 100) {
+    return fail(
+        ErrorCode::kInvalidArgument,
+        fmt::format("--board \"{}\": expected COLSxROWS, the inner corners (e.g. 9x6)", text));
+  }
+  if (!(square_mm > 0)) {
+    return fail(ErrorCode::kInvalidArgument, "--square-mm must be positive");
+  }
+  b.square_mm = square_mm;
+  return b;
+}
+
+lens::Lens::Model parseModel(const std::string& m) {
+  return m == "fisheye" ? lens::Lens::Model::kFisheye : lens::Lens::Model::kBrownConrady;
+}
+
+struct IntrinsicsCli {
+  std::vector<std::string> inputs;
+  std::string board = "9x6";
+  double square_mm = 25;
+  std::string model = "brown-conrady";
+  std::string out;
+  double fov_deg = 180;
+  double huber_px = 1.0;
+  std::vector<std::string> fix, free;
+  int threads = 2;
+  bool strict = false;
+};
+
+void addIntrinsics(CLI::App* app, IntrinsicsCli& o) {
+  app->add_option("IMAGES", o.inputs,
+                  "images of the chessboard, or directories of them (PNG, JPEG, TIFF, BMP; "
+                  "read as grey, in name order)")
+      ->required();
+  app->add_option("--board", o.board,
+                  "the board's inner corners, COLSxROWS (a 10 x 7 squares board has 9x6)")
+      ->capture_default_str();
+  app->add_option("--square-mm", o.square_mm,
+                  "the printed squares' side in mm (sets the "
+                  "poses' scale; the lens does not depend on it)")
+      ->capture_default_str();
+  app->add_option("--model", o.model, "lens model (common/lens.h)")
+      ->check(CLI::IsMember({"brown-conrady", "fisheye"}))
+      ->capture_default_str();
+  app->add_option("--fov-deg", o.fov_deg,
+                  "fisheye: the field of view across the width to start from, if OpenCV's "
+                  "fisheye calibration does not converge")
+      ->capture_default_str();
+  app->add_option("--fix", o.fix, "hold a lens parameter at its start (repeatable; e.g. p1)");
+  app->add_option("--free", o.free, "estimate a parameter held by default (k3; fisheye k3, k4)");
+  app->add_option("--huber-px", o.huber_px, "robust loss scale in pixels")->capture_default_str();
+  app->add_option("--threads", o.threads, "solver threads")->capture_default_str();
+  app->add_option("--out", o.out,
+                  "calibration file to write (atomically): the lens with its standard "
+                  "deviations, the nominal head; relcam-calib rig --intrinsics reads it")
+      ->required();
+  app->add_flag("--strict", o.strict,
+                "exit 3 when the calibration found something wrong (the file is still written)");
+}
+
+/// Files named by the inputs: files as given, directories' images in name order.
+Expected<std::vector<fs::path>> imageFiles(const std::vector<std::string>& inputs) {
+  std::vector<fs::path> out;
+  for (const auto& in : inputs) {
+    std::error_code ec;
+    if (fs::is_directory(in, ec)) {
+      std::vector<fs::path> dir;
+      for (const auto& e : fs::directory_iterator(in, ec)) {
+        std::string ext = e.path().extension().string();
+        std::transform(ext.begin(), ext.end(), ext.begin(),
+                       [](unsigned char ch) { return static_cast<char>(std::tolower(ch)); });
+        if (e.is_regular_file() && (ext == ".png" || ext == ".jpg" || ext == ".jpeg" ||
+                                    ext == ".tif" || ext == ".tiff" || ext == ".bmp")) {
+          dir.push_back(e.path());
+        }
+      }
+      if (ec) return fail(ErrorCode::kIo, fmt::format("{}: {}", in, ec.message()));
+      std::sort(dir.begin(), dir.end());
+      out.insert(out.end(), dir.begin(), dir.end());
+    } else if (fs::exists(in, ec)) {
+      out.emplace_back(in);
+    } else {
+      return fail(ErrorCode::kIo, fmt::format("{}: no such file or directory", in));
+    }
+  }
+  if (out.empty()) return fail(ErrorCode::kIo, "no images among the inputs");
+  return out;
+}
+
+int runIntrinsics(const IntrinsicsCli& c, std::ostream& out, std::ostream& err) {
+  auto board = parseBoard(c.board, c.square_mm);
+  if (!board) {
+    err << "relcam-calib: " << board.error().message << "\n";
+    return 2;
+  }
+  auto files = imageFiles(c.inputs);
+  if (!files) {
+    err << "relcam-calib: " << files.error().describe() << "\n";
+    return 1;
+  }
+  IntrinsicsOptions opt;
+  opt.model = parseModel(c.model);
+  opt.fisheye_fov_deg = c.fov_deg;
+  opt.huber_px = c.huber_px;
+  opt.threads = c.threads;
+  opt.progress = [&err](const std::string& m) { err << m << "\n"; };
+  const auto names = lensParamNames(opt.model);
+  opt.lens_free = defaultLensFree(opt.model);
+  for (const auto* list : {&c.fix, &c.free}) {
+    for (const auto& n : *list) {
+      const auto it =
+          std::find_if(names.begin(), names.end(), [&](const char* k) { return n == k; });
+      if (it == names.end()) {
+        std::string known;
+        for (const char* k : names) known += std::string(known.empty() ? "" : ", ") + k;
+        err << fmt::format("relcam-calib: unknown lens parameter \"{}\" (known: {})\n", n, known);
+        return 2;
+      }
+      opt.lens_free[static_cast<std::size_t>(it - names.begin())] = list == &c.free;
+    }
+  }
+  std::vector<BoardView> views;
+  std::vector<std::string> missed;
+  int width = 0, height = 0;
+  for (std::size_t i = 0; i < files->size(); ++i) {
+    const fs::path& f = (*files)[i];
+    auto img = readGray(f);
+    if (!img) {
+      err << "relcam-calib: " << img.error().describe() << "\n";
+      return 1;
+    }
+    if (width == 0) {
+      width = img->width;
+      height = img->height;
+    } else if (img->width != width || img->height != height) {
+      err << fmt::format(
+          "relcam-calib: {}: {}x{}, the first image is {}x{}; one calibration "
+          "is for one image size\n",
+          f.string(), img->width, img->height, width, height);
+      return 1;
+    }
+    auto corners = detectChessboard(*img, *board);
+    err << fmt::format("[{}/{}] {}: {}\n", i + 1, files->size(), f.filename().string(),
+                       corners ? "board found" : "no board");
+    if (corners) {
+      views.push_back({f.filename().string(), std::move(*corners)});
+    } else {
+      missed.push_back(f.filename().string());
+    }
+  }
+  auto cal = calibrateIntrinsics(width, height, *board, views, opt);
+  if (!cal) {
+    err << "relcam-calib: " << cal.error().describe() << "\n";
+    return 1;
+  }
+  if (!missed.empty()) {
+    std::string list;
+    for (const auto& m : missed) list += (list.empty() ? "" : ", ") + m;
+    cal->diagnostics.insert(
+        cal->diagnostics.begin(),
+        fmt::format("no {} board found in {} of {} images ({}): the whole board must be in "
+                    "view, sharp and not overexposed",
+                    c.board, missed.size(), files->size(), list));
+  }
+  out << fmt::format("lens ({}), {}x{}:\n", c.model, width, height);
+  const auto v = lensToArray(cal->lens);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    out << (cal->lens_free[i]
+                ? fmt::format("  {:4} {:14.8g} +- {:.3g}\n", names[i], v[i], cal->lens_std[i])
+                : fmt::format("  {:4} {:14.8g} (held)\n", names[i], v[i]));
+  }
+  out << fmt::format(
+      "residuals: RMS {:.3f} px, median {:.3f} px, max {:.3f} px over {} corners in {} views; "
+      "coverage {:.0f} % of the image; solved in {:.2f} s\n",
+      cal->rms_px, cal->median_px, cal->max_px, cal->corners, cal->views.size(),
+      100 * cal->coverage, cal->solve_seconds);
+  out << "views (RMS px, max px, board tilt deg, distance mm):\n";
+  for (const auto& vf : cal->views) {
+    out << fmt::format("  {:24} {:6.3f} {:6.3f} {:5.1f} {:7.0f}\n", vf.name, vf.rms_px, vf.max_px,
+                       vf.tilt_deg, vf.t_mm.norm());
+  }
+  for (const auto& d : cal->diagnostics) out << "warning: " << d << "\n";
+  if (auto w = writeCalibration(c.out, asRigCalibration(*cal)); !w) {
+    err << "relcam-calib: " << w.error().describe() << "\n";
+    return 1;
+  }
+  err << "wrote " << c.out << "\n";
+  return c.strict && !cal->diagnostics.empty() ? 3 : 0;
+}
+
+struct SimBoardCli {
+  std::string out;
+  std::string board = "9x6";
+  double square_mm = 25;
+  std::string model = "brown-conrady";
+  int width = 640, height = 480;
+  double fov_deg = 0;
+  int views = 15;
+  double noise = 1.0;
+  std::uint64_t seed = 1;
+};
+
+void addSimBoard(CLI::App* app, SimBoardCli& o) {
+  app->add_option("--out", o.out, "directory to write board-NN.png and truth.yaml into")
+      ->required();
+  app->add_option("--board", o.board, "inner corners, COLSxROWS")->capture_default_str();
+  app->add_option("--square-mm", o.square_mm, "square side in mm")->capture_default_str();
+  app->add_option("--model", o.model,
+                  "the simulated lens: brown-conrady (k1 -0.12, k2 0.03, p1 5e-4, p2 -3e-4) or "
+                  "fisheye (equidistant, k1 -0.01, k2 0.002)")
+      ->check(CLI::IsMember({"brown-conrady", "fisheye"}))
+      ->capture_default_str();
+  app->add_option("--width", o.width, "image width")
+      ->capture_default_str()
+      ->check(CLI::Range(64, 8192));
+  app->add_option("--height", o.height, "image height")
+      ->capture_default_str()
+      ->check(CLI::Range(64, 8192));
+  app->add_option("--fov-deg", o.fov_deg,
+                  "horizontal field of view (0 = 70 deg pinhole, 160 deg fisheye)");
+  app->add_option("--views", o.views, "number of images")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 200));
+  app->add_option("--noise", o.noise, "pixel noise, grey levels (sigma)")->capture_default_str();
+  app->add_option("--seed", o.seed, "random seed")->capture_default_str();
+}
+
+int runSimBoard(const SimBoardCli& c, std::ostream& out, std::ostream& err) {
+  auto board = parseBoard(c.board, c.square_mm);
+  if (!board) {
+    err << "relcam-calib: " << board.error().message << "\n";
+    return 2;
+  }
+  const lens::Lens l = exampleBoardLens(parseModel(c.model), c.width, c.height, c.fov_deg);
+  std::error_code ec;
+  fs::create_directories(c.out, ec);
+  if (ec) {
+    err << fmt::format("relcam-calib: {}: {}\n", c.out, ec.message());
+    return 1;
+  }
+  const auto poses = boardPoses(l, c.width, c.height, *board, c.views, c.seed);
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    const GrayImage img = renderBoard(l, c.width, c.height, *board, poses[i], c.noise, c.seed + i);
+    const fs::path f = fs::path(c.out) / fmt::format("board-{:02}.png", i);
+    if (auto w = writeGrayPng(f, img); !w) {
+      err << "relcam-calib: " << w.error().describe() << "\n";
+      return 1;
+    }
+    err << fmt::format("[{}/{}] {}\n", i + 1, poses.size(), f.string());
+  }
+  RigCalibration truth;
+  truth.width = c.width;
+  truth.height = c.height;
+  truth.lens = l;
+  truth.lens_free.assign(lensParamNames(l.model).size(), false);
+  truth.kinematics_free.fill(false);
+  truth.diagnostics.emplace_back("simulated: the true lens of the board images beside this file");
+  if (auto w = writeCalibration(fs::path(c.out) / "truth.yaml", truth); !w) {
+    err << "relcam-calib: " << w.error().describe() << "\n";
+    return 1;
+  }
+  out << fmt::format("wrote {} board images and truth.yaml to {}\n", poses.size(), c.out);
+  return 0;
+}
+
+struct LiveCli {
+  std::string rig = "config/rig-sim-scene.yaml";
+  std::string calibration;
+  LiveViewOptions options;
+  std::string screenshot;
+};
+
+void addLive(CLI::App* app, LiveCli& o) {
+  app->add_option("--rig", o.rig,
+                  "rig config YAML (the simulated head with the scene camera "
+                  "by default)")
+      ->capture_default_str();
+  app->add_option("--calibration", o.calibration,
+                  "a calibration (rig or intrinsics --out): its lens turns pixels into bearings "
+                  "and its plate advice is shown")
+      ->check(CLI::ExistingFile);
+  app->add_option("--sweep-deg", o.options.sweep_deg, "pan sweep half-width")
+      ->capture_default_str();
+  app->add_option("--step-deg", o.options.step_deg, "pan step per frame")->capture_default_str();
+  app->add_option("--tilt-deg", o.options.tilt_deg, "tilt during the sweep")->capture_default_str();
+  app->add_option("--frames", o.options.max_frames, "stop after N frames (0: until Q or Esc)")
+      ->capture_default_str();
+  app->add_option("--screenshot", o.screenshot, "write the window's last frame here (PNG)");
+  app->add_option("--threshold-mm", o.options.threshold_mm, "for the advice")
+      ->capture_default_str();
+}
+
+int runLive(LiveCli& c, std::ostream& err) {
+  auto cfg = rig::loadRigConfig(c.rig);
+  if (!cfg) {
+    err << "relcam-calib: " << cfg.error().describe() << "\n";
+    return 1;
+  }
+  rig::SystemClock clock;
+  auto r = rig::makeRig(*cfg, clock);
+  if (!r) {
+    err << "relcam-calib: " << r.error().describe() << "\n";
+    return 1;
+  }
+  const rig::CameraInfo info = r->camera->info();
+  if (r->scene) c.options.nominal_lens_note = "the simulated camera's true lens";
+  c.options.nominal_lens = r->scene ? r->scene->options().lens
+                                    : lens::Lens::pinhole(info.width, info.height,
+                                                          info.hfov_deg * std::numbers::pi / 180);
+  if (!c.calibration.empty()) {
+    auto cal = readCalibration(c.calibration);
+    if (!cal) {
+      err << "relcam-calib: " << cal.error().describe() << "\n";
+      return 1;
+    }
+    if (cal->width != info.width || cal->height != info.height) {
+      err << fmt::format("relcam-calib: {}: calibrated for {}x{} images, the camera gives {}x{}\n",
+                         c.calibration, cal->width, cal->height, info.width, info.height);
+      return 1;
+    }
+    c.options.calibration = std::move(*cal);
+  }
+  c.options.screenshot = c.screenshot;
+  c.options.progress = [&err](const std::string& m) { err << m << "\n"; };
+  if (auto v = runLiveView(*r->mount, *r->camera, clock, c.options); !v) {
+    err << "relcam-calib: " << v.error().describe() << "\n";
+    return 1;
+  }
+  if (!c.screenshot.empty()) err << "wrote " << c.screenshot << "\n";
+  return 0;
+}
 }  // namespace
 
 int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
@@ -417,7 +787,9 @@ int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostr
       "non-linearity) and the lens are estimated with Ceres from features seen in many "
       "overlapping shots of a scene with near (0.5-3 m) and far features: the parallax of the "
       "near ones reveals the offset, a measured distance fixes its scale. The pan axis defines "
-      "the world's vertical and the pan and tilt zero offsets are held (docs/calib.md).",
+      "the world's vertical and the pan and tilt zero offsets are held (docs/calib.md). The lens "
+      "may instead be calibrated first from chessboard images (intrinsics) and held (rig "
+      "--intrinsics).",
       "relcam-calib"};
   app.require_subcommand(1);
   CommonOptions rig_opt;
@@ -443,6 +815,39 @@ int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostr
       "multiband blending (docs/stitch.md). Exit 0, 1 on failure, 3 with --strict when "
       "something is wrong (a coverage hole, a textureless or misplaced shot)");
   addStitch(stitch_cmd, stitch_opt);
+  IntrinsicsCli intr_opt;
+  CLI::App* intr_cmd = app.add_subcommand(
+      "intrinsics",
+      "calibrate the lens from images of a chessboard (OpenCV's detection and closed-form "
+      "start, refined in Ceres): prints each parameter with its standard deviation, the "
+      "residuals per view and what to improve; writes CAL.yaml for rig --intrinsics");
+  addIntrinsics(intr_cmd, intr_opt);
+  std::string report_path;
+  double report_threshold = 0.5;
+  CLI::App* report_cmd = app.add_subcommand(
+      "report",
+      "print a calibration file (rig or intrinsics --out): every estimated parameter with its "
+      "standard deviation, the residuals, the warnings and the plate advice");
+  report_cmd->add_option("CAL", report_path, "calibration file")
+      ->required()
+      ->check(CLI::ExistingFile);
+  report_cmd
+      ->add_option("--threshold-mm", report_threshold,
+                   "offsets below this are 'on the axes' in the advice")
+      ->capture_default_str();
+  LiveCli live_opt;
+  CLI::App* live_cmd = app.add_subcommand(
+      "live",
+      "a window with the camera's picture while the head sweeps in pan: feature tracks "
+      "coloured by their parallax (green < 0.5 px, yellow < 2 px, red), the parallax figures "
+      "and the calibration's plate advice, for adjusting the camera on its plate by eye");
+  addLive(live_cmd, live_opt);
+  SimBoardCli sim_opt;
+  CLI::App* sim_cmd = app.add_subcommand(
+      "simulate-board",
+      "render chessboard images through a known lens (and write it as truth.yaml), to try "
+      "intrinsics without a camera");
+  addSimBoard(sim_cmd, sim_opt);
 
   std::vector<std::string> rev(args.rbegin(), args.rend());
   try {
@@ -456,6 +861,10 @@ int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostr
       out << (rig_cmd->parsed()      ? rig_cmd->help()
               : ver_cmd->parsed()    ? ver_cmd->help()
               : stitch_cmd->parsed() ? stitch_cmd->help()
+              : intr_cmd->parsed()   ? intr_cmd->help()
+              : report_cmd->parsed() ? report_cmd->help()
+              : live_cmd->parsed()   ? live_cmd->help()
+              : sim_cmd->parsed()    ? sim_cmd->help()
                                      : app.help());
       return 0;
     }
@@ -463,6 +872,19 @@ int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostr
     return 2;
   }
   if (stitch_cmd->parsed()) return runStitch(stitch_opt, out, err);
+  if (intr_cmd->parsed()) return runIntrinsics(intr_opt, out, err);
+  if (sim_cmd->parsed()) return runSimBoard(sim_opt, out, err);
+  if (live_cmd->parsed()) return runLive(live_opt, err);
+  if (report_cmd->parsed()) {
+    auto cal = readCalibration(report_path);
+    if (!cal) {
+      err << "relcam-calib: " << cal.error().describe() << "\n";
+      return 1;
+    }
+    out << fmt::format("{}: {}x{} images\n", report_path, cal->width, cal->height);
+    report(*cal, report_threshold, out);
+    return 0;
+  }
   const bool verify = ver_cmd->parsed();
   const CommonOptions& c = verify ? ver_opt : rig_opt;
   auto prepared = prepare(c, err);

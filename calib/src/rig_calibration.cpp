@@ -607,6 +607,12 @@ std::string plateAdvice(const RigCalibration& cal, double threshold_mm) {
   const auto& sd = cal.kinematics_std;
   const double sx = sd[Index::kCameraOffsetX], sy = sd[Index::kCameraOffsetY],
                sz = sd[Index::kCameraOffsetZ];
+  if (!cal.kinematics_free[Index::kCameraOffsetX] && !cal.kinematics_free[Index::kCameraOffsetY] &&
+      !cal.kinematics_free[Index::kCameraOffsetZ]) {
+    return "The optical-centre offset was held, not estimated (a lens-only calibration, or "
+           "--fix), so there is no advice on moving the camera: run relcam-calib rig on a "
+           "capture of a scene with near features.";
+  }
   if (!(std::max({sx, sy, sz}) < 1e6) ||
       std::find(cal.unobservable.begin(), cal.unobservable.end(), "camera_offset_x_mm") !=
           cal.unobservable.end()) {

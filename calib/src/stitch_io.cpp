@@ -144,34 +144,104 @@ Expected<void> writePanoramaExr(const fs::path& path, const StitchResult& r,
   return {};
 }
 
+HuginLens huginMisfit(const lens::Lens& l, int w, int h, HuginLens hl, bool fit) {
+  const bool fisheye = l.model == lens::Lens::Model::kFisheye;
+  const double half_diag = 0.5 * std::hypot(w, h), r0 = 0.5 * std::min(w, h);
+  const double f_h =
+      fisheye ? 0.5 * w / (0.5 * degToRad(hl.v_deg)) : 0.5 * w / std::tan(0.5 * degToRad(hl.v_deg));
+  const Eigen::Vector2d pp = l.centre();
+  struct Sample {
+    double u, r_true;
+  };
+  std::vector<Sample> samples;
+  const double du = fisheye ? degToRad(0.25) : 0.004;
+  for (double u = du;; u += du) {
+    const double theta = fisheye ? u : std::atan(u);
+    if (theta >= degToRad(89.0)) break;
+    double r = 0;
+    int n = 0;
+    for (int k = 0; k < 8; ++k) {
+      const double phi = k * std::numbers::pi / 4;
+      const Eigen::Vector3d ray(std::cos(theta), -std::sin(theta) * std::cos(phi),
+                                -std::sin(theta) * std::sin(phi));
+      if (auto p = l.project(ray)) {
+        r += (*p - pp).norm();
+        ++n;
+      }
+    }
+    if (n < 8) break;
+    samples.push_back({u, r / n});
+    if (r / n > half_diag) break;
+  }
+  auto row = [&](double u) {
+    const double rh = f_h * u, big_r = rh / r0;
+    return Eigen::Vector3d(rh * (big_r * big_r * big_r - 1), rh * (big_r * big_r - 1),
+                           rh * (big_r - 1));
+  };
+  if (fit) {
+    Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+    for (const auto& s : samples) {
+      const Eigen::Vector3d x = row(s.u);
+      ata += s.u * x * x.transpose();
+      atb += s.u * x * (s.r_true - f_h * s.u);
+    }
+    const Eigen::Vector3d abc = ata.ldlt().solve(atb);
+    hl.a = abc.x();
+    hl.b = abc.y();
+    hl.c = abc.z();
+  }
+  double se = 0, sw = 0;
+  hl.max_px = 0;
+  for (const auto& s : samples) {
+    const double e = f_h * s.u + row(s.u).dot(Eigen::Vector3d(hl.a, hl.b, hl.c)) - s.r_true;
+    se += s.u * e * e;
+    sw += s.u;
+    hl.max_px = std::max(hl.max_px, std::abs(e));
+  }
+  hl.rms_px = sw > 0 ? std::sqrt(se / sw) : 0;
+  return hl;
+}
+
+HuginLens fitHuginLens(const lens::Lens& l, int w, int h) {
+  const bool fisheye = l.model == lens::Lens::Model::kFisheye;
+  const double f0 = fisheye ? l.fisheye.f : l.brown.fx;
+  auto v_of = [&](double f) {
+    return fisheye ? radToDeg(w / f) : radToDeg(2.0 * std::atan(0.5 * w / f));
+  };
+  auto cost = [&](double f) {
+    HuginLens hl;
+    hl.v_deg = v_of(f);
+    return huginMisfit(l, w, h, hl, true).rms_px;
+  };
+  double lo = 0.7 * f0, hi = 1.3 * f0;
+  const double g = 0.5 * (std::sqrt(5.0) - 1);
+  double x1 = hi - g * (hi - lo), x2 = lo + g * (hi - lo), c1 = cost(x1), c2 = cost(x2);
+  for (int it = 0; it < 100 && hi - lo > 1e-9 * f0; ++it) {
+    if (c1 < c2) {
+      hi = x2;
+      x2 = x1;
+      c2 = c1;
+      x1 = hi - g * (hi - lo);
+      c1 = cost(x1);
+    } else {
+      lo = x1;
+      x1 = x2;
+      c1 = c2;
+      x2 = lo + g * (hi - lo);
+      c2 = cost(x2);
+    }
+  }
+  HuginLens hl;
+  hl.v_deg = v_of(0.5 * (lo + hi));
+  return huginMisfit(l, w, h, hl, true);
+}
+
 std::string ptoProject(const StitchResult& r, const fs::path& dir) {
   std::ostringstream o;
   const int w = r.image_width, h = r.image_height;
   const bool fisheye = r.lens.model == lens::Lens::Model::kFisheye;
-  // Hugin's lens: the ideal projection of field of view v, then radial distortion
-  // r_src = (a R^3 + b R^2 + c R + 1 - a - b - c) R with R the radius over half the shorter
-  // side; d, e the principal point's shift in pixels.
-  const double f = fisheye ? r.lens.fisheye.f : r.lens.brown.fx;
-  const double hfov = fisheye ? radToDeg(w / f) : radToDeg(2.0 * std::atan(0.5 * w / f));
-  const double rho = 0.5 * std::min(w, h) / f;  // R = 1 in normalised units
-  const double r_max = 0.5 * std::hypot(w, h) / (0.5 * std::min(w, h));
-  Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d atb = Eigen::Vector3d::Zero();
-  for (int k = 1; k <= 100; ++k) {
-    const double rr = r_max * k / 100.0;
-    const double x = rr * rho;  // normalised radius (or theta for the fisheye)
-    const double x2 = x * x;
-    const double ratio =
-        fisheye
-            ? 1 + x2 *
-                      (r.lens.fisheye.k1 +
-                       x2 * (r.lens.fisheye.k2 + x2 * (r.lens.fisheye.k3 + x2 * r.lens.fisheye.k4)))
-            : 1 + x2 * (r.lens.brown.k1 + x2 * (r.lens.brown.k2 + x2 * r.lens.brown.k3));
-    const Eigen::Vector3d row(rr * rr * rr - 1, rr * rr - 1, rr - 1);
-    ata += row * row.transpose();
-    atb += row * (ratio - 1);
-  }
-  const Eigen::Vector3d abc = ata.ldlt().solve(atb);
+  const HuginLens hl = fitHuginLens(r.lens, w, h);
   const Eigen::Vector2d pp = r.lens.centre();
   o << "# hugin project file (written by relcam stitch, docs/stitch.md)\n";
   o << "#hugin_ptoversion 2\n";
@@ -179,19 +249,28 @@ std::string ptoProject(const StitchResult& r, const fs::path& dir) {
                    std::max(1, r.panorama.height));
   o << "m i0\n\n";
   o << "# images: relcam's yaw (right), pitch (up) and roll of each shot; the lens of the "
-       "calibration";
+       "calibration refitted to Hugin's (radial misfit "
+    << fmt::format("{:.3f} px RMS, {:.3f} px max", hl.rms_px, hl.max_px);
   if (!fisheye)
-    o << " (fx " << r.lens.brown.fx << ", fy " << r.lens.brown.fy
-      << "; Hugin has one focal length)";
-  o << "\n";
-  for (const auto& s : r.shots) {
+    o << "; fx " << r.lens.brown.fx << ", fy " << r.lens.brown.fy
+      << ", Hugin has one focal length and no tangential terms";
+  o << ") on image 0, linked there from the others\n";
+  for (std::size_t i = 0; i < r.shots.size(); ++i) {
+    const auto& s = r.shots[i];
     const Eigen::Vector3d ypr = yawPitchRoll(s.rotation);
+    const std::string lens_vars = i == 0 ? fmt::format("v{:.12g} Ra0 Rb0 Rc0 Rd0 Re0", hl.v_deg)
+                                         : std::string("v=0 Ra=0 Rb=0 Rc=0 Rd=0 Re=0");
+    const std::string shape =
+        i == 0 ? fmt::format(
+                     "a{:.12g} b{:.12g} c{:.12g} d{:.8g} e{:.8g} g0 t0 Va1 Vb0 Vc0 Vd0 "
+                     "Vx0 Vy0",
+                     hl.a, hl.b, hl.c, pp.x() - 0.5 * w, pp.y() - 0.5 * h)
+               : std::string("a=0 b=0 c=0 d=0 e=0 g=0 t=0 Va=0 Vb=0 Vc=0 Vd=0 Vx=0 Vy=0");
     o << fmt::format(
-        "i w{} h{} f{} v{:.8g} Ra0 Rb0 Rc0 Rd0 Re0 Eev0 Er1 Eb1 r{:.8g} p{:.8g} y{:.8g} TrX0 TrY0 "
-        "TrZ0 Tpy0 Tpp0 j0 a{:.8g} b{:.8g} c{:.8g} d{:.8g} e{:.8g} g0 t0 Va1 Vb0 Vc0 Vd0 Vx0 "
-        "Vy0 Vm5 n\"{}\"\n",
-        w, h, fisheye ? 3 : 0, hfov, ypr.z(), ypr.y(), ypr.x(), abc.x(), abc.y(), abc.z(),
-        pp.x() - 0.5 * w, pp.y() - 0.5 * h, (dir / s.file).string());
+        "i w{} h{} f{} {} Eev0 Er1 Eb1 r{:.8g} p{:.8g} y{:.8g} TrX0 TrY0 TrZ0 Tpy0 Tpp0 j0 {} "
+        "Vm5 n\"{}\"\n",
+        w, h, fisheye ? 3 : 0, lens_vars, ypr.z(), ypr.y(), ypr.x(), shape,
+        (dir / s.file).string());
   }
   o << "\n# variables to optimise (none: the stitch is solved)\nv\n\n";
   o << "# control points (pixel centres at integers, Hugin's convention)\n";

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <filesystem>
 #include <limits>
 
 #include "relcam/common/atomic_file.h"
@@ -410,6 +411,18 @@ Expected<RigConfig> parseRigConfig(std::string_view text, std::string file_name)
     if (auto f = m.finish(); !f) return std::unexpected(f.error());
     if (pf != "mjpeg" && pf != "yuyv") {
       return std::unexpected(vn->find("pixel_format")->error("pixel_format: mjpeg or yuyv"));
+    }
+    {
+      // A device path, not any file: under /dev, absolute, without ".." (the open checks that
+      // it is a video device).
+      const std::filesystem::path p(dev);
+      const bool dotdot = std::any_of(p.begin(), p.end(), [](const auto& e) { return e == ".."; });
+      if (!dev.starts_with("/dev/") || dotdot || dev.find('\0') != std::string::npos) {
+        return std::unexpected(vn->find("device")->error(
+            fmt::format("device \"{}\": a video device under /dev (/dev/videoN, or better the "
+                        "stable /dev/v4l/by-id/... link)",
+                        dev)));
+      }
     }
     c.camera_device = dev;
     c.camera_pixel_format = pf;

@@ -46,6 +46,15 @@ Expected<void> V4l2Camera::setControl(std::uint32_t id, int value, std::string_v
 Expected<void> V4l2Camera::open() {
   if (fd_ >= 0) return {};
   const int fd = io_.open(options_.device.c_str(), O_RDWR | O_NONBLOCK);
+  if (fd == -ENOTTY) {
+    // Not retried: the configuration names something that is not a camera.
+    return fail(ErrorCode::kUnsupported,
+                fmt::format("camera {}: not a V4L2 video device (a character device of major "
+                            "81); camera.v4l2.device names the camera's /dev/video node or its "
+                            "/dev/v4l/by-id link",
+                            options_.device),
+                ENOTTY);
+  }
   if (fd < 0) return std::unexpected(sysError("open failed", -fd));
   fd_ = fd;
   auto fail_close = [&](Error e) -> Expected<void> {

@@ -3,15 +3,33 @@
 #include <fcntl.h>
 #include <sys/ioctl.h>
 #include <sys/mman.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
 #include <unistd.h>
 
 #include <cerrno>
 
 namespace relcam::rig {
 
+namespace {
+/// Video4Linux character devices (Documentation/admin-guide/devices.txt: 81 char).
+constexpr unsigned kVideoMajor = 81;
+}  // namespace
+
 int SystemV4l2Io::open(const char* path, int flags) {
+  // Only a video device is opened: the path comes from a job's configuration, and opening some
+  // other device can act by itself (a watchdog, a tape drive, a serial line's modem lines).
+  struct stat before {};
+  if (::stat(path, &before) < 0) return -errno;
+  if (!S_ISCHR(before.st_mode) || ::major(before.st_rdev) != kVideoMajor) return -ENOTTY;
   const int fd = ::open(path, flags | O_CLOEXEC);
-  return fd < 0 ? -errno : fd;
+  if (fd < 0) return -errno;
+  struct stat after {};
+  if (::fstat(fd, &after) < 0 || !S_ISCHR(after.st_mode) || after.st_rdev != before.st_rdev) {
+    ::close(fd);
+    return -ENOTTY;  // replaced between the check and the open
+  }
+  return fd;
 }
 
 int SystemV4l2Io::close(int fd) { return ::close(fd) < 0 ? -errno : 0; }

@@ -1,6 +1,7 @@
 # Rig calibration (calib/): the residual, the solver on synthetic observations, degenerate
 # inputs, the calibration file.
 find_package(Ceres REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgcodecs)
 relcam_add_test(relcam_calib_test LABELS unit
   SOURCES rig_model_test.cpp rig_calibration_test.cpp cli_test.cpp
   LIBS relcam::calib Ceres::ceres fmt::fmt)
@@ -8,6 +9,19 @@ relcam_add_test(relcam_calib_test LABELS unit
 relcam_add_test(relcam_calib_accuracy_test LABELS accuracy
   SOURCES rig_calibration_accuracy_test.cpp
   LIBS relcam::calib fmt::fmt)
+
+# Lens intrinsics from rendered chessboard images (calib/intrinsics.h), a few seconds.
+relcam_add_test(relcam_calib_intrinsics_test LABELS accuracy
+  SOURCES intrinsics_test.cpp
+  LIBS relcam::calib fmt::fmt)
+
+# relcam-calib live: the tracker on the simulated scene rig, and the window under Xvfb.
+relcam_add_test(relcam_calib_live_test LABELS integration
+  SOURCES live_view_test.cpp
+  LIBS relcam::calib relcam::common ${OpenCV_LIBS})
+target_include_directories(relcam_calib_live_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+target_compile_definitions(relcam_calib_live_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(relcam_calib_live_test relcam-calib)
 
 # From rendered images (about 40 s): "slow", out of the default run. Registered by hand, as
 # tests/CMakeLists.txt's sweep.full, so that both labels reach the test.

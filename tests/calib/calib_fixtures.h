@@ -1,13 +1,30 @@
 #pragma once
 // Shared fixtures of the calibration tests: the true head and lens, the capture plan's axes.
+#include <sstream>
+#include <string>
 #include <vector>
 
+#include "relcam/calib/cli.h"
 #include "relcam/calib/synthetic.h"
 #include "relcam/common/sphere.h"
 #include "relcam/rig/capture_plan.h"
 #include "relcam/rig/sim_scene.h"
 
 namespace relcam::calib::fixtures {
+
+/// relcam-calib in-process: exit status, stdout, stderr.
+struct CliRun {
+  int rc = 0;
+  std::string out, err;
+};
+inline CliRun runCalib(const std::vector<std::string>& args) {
+  std::ostringstream out, err;
+  CliRun r;
+  r.rc = calibMain(args, out, err);
+  r.out = out.str();
+  r.err = err.str();
+  return r;
+}
 
 /// config/rig-sim-scene.yaml's lens (60 degrees) at `width` x `height`; the head with an (8, 0, 3)
 /// mm optical-centre offset, axis errors and servo corrections, in the calibration's gauge (pan

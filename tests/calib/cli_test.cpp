@@ -18,19 +18,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CliRun {
-  int rc = 0;
-  std::string out, err;
-};
-
-CliRun run(std::vector<std::string> args) {
-  std::ostringstream out, err;
-  CliRun r;
-  r.rc = calibMain(args, out, err);
-  r.out = out.str();
-  r.err = err.str();
-  return r;
-}
+using fixtures::CliRun;
+CliRun run(const std::vector<std::string>& args) { return fixtures::runCalib(args); }
 
 /// A small simulated capture (320 x 240, 84 shots) with ground-truth.json; the head's true
 /// angles differ a little from the commanded ones, as SimMount's would. The images are blank
@@ -102,6 +91,14 @@ TEST(CalibCli, RigWritesTheCalibrationAndTheAdvice) {
   ASSERT_TRUE(c) << c.error().describe();
   EXPECT_EQ(c->width, 320);
   EXPECT_NEAR(c->kinematics.camera_offset_mm[0], 8.0, 1.0);  // coarse: 320 x 240
+  // report prints the file again: the estimates and the same advice.
+  const CliRun rep = run({"report", cal.string()});
+  ASSERT_EQ(rep.rc, 0) << rep.err;
+  EXPECT_NE(rep.out.find("camera_offset_x_mm"), std::string::npos) << rep.out;
+  EXPECT_NE(rep.out.find("Slide the camera"), std::string::npos) << rep.out;
+  const auto advice = r.out.substr(r.out.find("Slide the camera"));
+  EXPECT_NE(rep.out.find(advice), std::string::npos) << rep.out;
+  EXPECT_EQ(run({"report", (dir / "missing.yaml").string()}).rc, 2);
 }
 
 TEST(CalibCli, VerifyFailsUntilTheCameraIsMoved) {
@@ -115,6 +112,48 @@ TEST(CalibCli, VerifyFailsUntilTheCameraIsMoved) {
   EXPECT_EQ(ok.rc, 0) << ok.out << ok.err;
   EXPECT_NE(ok.out.find("verify: OK"), std::string::npos) << ok.out;
   fs::remove_all(moved);
+}
+
+TEST(CalibCli, RigHoldsALensCalibratedBeforehand) {
+  const fs::path& dir = offsetCapture();
+  // A lens file as relcam-calib intrinsics writes it: the true lens, a nominal head.
+  rig::SceneOptions o = fixtures::trueScene(true, 320, 240);
+  RigCalibration lens_only;
+  lens_only.width = 320;
+  lens_only.height = 240;
+  lens_only.lens = o.lens;
+  lens_only.lens_free.assign(lensParamNames(o.lens.model).size(), true);
+  lens_only.kinematics_free.fill(false);
+  const fs::path lens_file = dir / "lens.yaml";
+  ASSERT_TRUE(writeCalibration(lens_file, lens_only));
+  const fs::path cal = dir / "cal-held.yaml";
+  const CliRun r = run({"rig", dir.string(), "--intrinsics", lens_file.string(), "--out",
+                        cal.string(), "--points", "1500", "--noise-px", "0.1"});
+  ASSERT_EQ(r.rc, 0) << r.err << r.out;
+  EXPECT_NE(r.err.find("(held)"), std::string::npos) << r.err;
+  const auto c = readCalibration(cal);
+  ASSERT_TRUE(c) << c.error().describe();
+  EXPECT_EQ(lensToArray(c->lens), lensToArray(o.lens));  // held exactly
+  for (bool f : c->lens_free) EXPECT_FALSE(f);
+  EXPECT_NEAR(c->kinematics.camera_offset_mm[0], 8.0, 1.0);
+  // --free refines one of its parameters.
+  const CliRun f = run({"rig", dir.string(), "--intrinsics", lens_file.string(), "--free", "fx",
+                        "--out", cal.string(), "--points", "1500", "--noise-px", "0.1"});
+  ASSERT_EQ(f.rc, 0) << f.err;
+  const auto cf = readCalibration(cal);
+  ASSERT_TRUE(cf);
+  EXPECT_TRUE(cf->lens_free[0]);
+  EXPECT_FALSE(cf->lens_free[1]);
+  // A lens for another image size is refused.
+  lens_only.width = 640;
+  ASSERT_TRUE(writeCalibration(lens_file, lens_only));
+  const CliRun bad = run({"rig", dir.string(), "--intrinsics", lens_file.string(), "--out",
+                          (dir / "never.yaml").string()});
+  EXPECT_EQ(bad.rc, 1);
+  EXPECT_NE(bad.err.find("calibrated for 640x240 images, the capture's are 320x240"),
+            std::string::npos)
+      << bad.err;
+  EXPECT_FALSE(fs::exists(dir / "never.yaml"));
 }
 
 TEST(CalibCli, ClearErrors) {

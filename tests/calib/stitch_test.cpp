@@ -17,6 +17,7 @@
 #include "relcam/calib/calibration_file.h"
 #include "relcam/calib/cli.h"
 #include "stitch_fixtures.h"
+#include "support/temp_dir.h"
 
 namespace relcam::calib {
 namespace {
@@ -128,12 +129,21 @@ TEST(Stitch, ToolWritesPanoramaReportAndPto) {
   // The Hugin project: one i-line per shot, control points.
   std::ifstream pf(pto);
   std::string line;
-  std::size_t images = 0, cps = 0;
+  std::size_t images = 0, cps = 0, linked = 0;
   while (std::getline(pf, line)) {
-    if (line.rfind("i w320 h240 f0 ", 0) == 0) ++images;
+    if (line.rfind("i w320 h240 f0 ", 0) == 0) {
+      // Image 0 holds the lens (v from the fit, not fx's field), the others link to it.
+      if (images++ == 0) {
+        EXPECT_EQ(line.find("v="), std::string::npos) << line;
+      } else {
+        linked += line.find(" v=0 ") != std::string::npos &&
+                  line.find(" a=0 b=0 c=0 d=0 e=0 ") != std::string::npos;
+      }
+    }
     if (line.rfind("c n", 0) == 0) ++cps;
   }
   EXPECT_EQ(images, c.truth.size());
+  EXPECT_EQ(linked, images - 1);
   EXPECT_GT(cps, 100u);
   // Errors.
   std::ostringstream o2, e2;
@@ -141,6 +151,30 @@ TEST(Stitch, ToolWritesPanoramaReportAndPto) {
   std::ostringstream o3, e3;
   EXPECT_EQ(calibMain({"stitch", "--help"}, o3, e3), 0);
   EXPECT_NE(o3.str().find("--calibration"), std::string::npos);
+}
+
+// Hugin's lens model leaves the radius at R = 1 (half the shorter side) unchanged, so the lens
+// written to the .pto must fit v with a, b, c: with v from fx's field the best a, b, c still
+// miss by 3.9 px (320 x 240) and 6.7 px (1280 x 720), with v fitted by 0.02 and 0.04 px.
+TEST(Stitch, HuginLensFitsTheCalibratedLens) {
+  for (const auto& [w, h] : {std::pair{320, 240}, std::pair{1280, 720}}) {
+    const lens::Lens l = fixtures::trueScene(true, w, h).lens;
+    const HuginLens fit = fitHuginLens(l, w, h);
+    HuginLens naive;
+    naive.v_deg = radToDeg(2.0 * std::atan(0.5 * w / l.brown.fx));
+    naive = huginMisfit(l, w, h, naive, true);
+    std::printf("%dx%d: v %.4f (fx's %.4f), misfit %.3f px max (fx's v: %.2f px)\n", w, h,
+                fit.v_deg, naive.v_deg, fit.max_px, naive.max_px);
+    EXPECT_LT(fit.max_px, 0.2) << w;
+    EXPECT_GT(naive.max_px, 2.0) << w;  // v from fx alone: the old writer's error
+    EXPECT_NE(fit.v_deg, naive.v_deg);
+  }
+  // The fisheye: the equidistant ideal, its polynomial refitted.
+  lens::Lens f = lens::Lens::equidistant(640, 480, degToRad(150.0));
+  f.fisheye.k1 = -0.02;
+  f.fisheye.k2 = 0.003;
+  const HuginLens ff = fitHuginLens(f, 640, 480);
+  EXPECT_LT(ff.max_px, 0.5);
 }
 
 // One capture with three faults: a missing shot, a textureless sky (the zenith shot sees only
@@ -152,6 +186,7 @@ TEST(Stitch, DegenerateInputsAreDiagnosed) {
   spec.drop = 10;
   spec.wrong = 5;
   const Capture c = writeCapture(spec);
+  testing_support::removeWhenPassed(c.dir);
   ASSERT_FALSE(c.truth.empty());
   auto r = stitchCapture(c.dir, c.calibration, quiet(512));
   ASSERT_TRUE(r) << r.error().describe();

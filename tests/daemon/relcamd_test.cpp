@@ -463,9 +463,10 @@ TEST_F(RelcamdTest, HostileJobFilesFailClearlyAndTheDaemonKeepsServing) {
 }
 
 TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
-  // 60 frames: each kill lets the job advance 0-2 frames plus what renders during its random
-  // delay (2.3 frames a kill on a quiet machine), and 20 kills must land before the job ends.
-  constexpr int kFrames = 60;
+  // 120 frames: each kill lets the job advance 0-2 frames plus what renders during its random
+  // delay and before the kill lands (2.3 frames a kill on a quiet machine, 3.5 measured on a
+  // faster one, where 60 frames gave only 17 kills), and 20 kills must land before the job ends.
+  constexpr int kFrames = 120;
   const std::string text = smallJob("crash", kFrames, 0, true);
   // The uninterrupted run.
   Relcamd ref(dir_ / "ref");

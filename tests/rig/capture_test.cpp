@@ -14,6 +14,7 @@
 #include "relcam/rig/capture_session.h"
 #include "relcam/rig/sim_camera.h"
 #include "relcam/rig/sim_mount.h"
+#include "support/temp_dir.h"
 
 namespace relcam::rig {
 namespace {
@@ -21,10 +22,9 @@ namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
+/// A fresh path (not created: the capture creates it), removed when the test passes.
 fs::path tempDir() {
-  auto d =
-      fs::temp_directory_path() / ("relcam-rig-" + std::to_string(::getpid()) + "-" +
-                                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
+  auto d = testing_support::testTempDir("relcam-rig");
   fs::remove_all(d);
   return d;
 }

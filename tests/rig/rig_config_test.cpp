@@ -154,6 +154,21 @@ TEST(RigConfig, FaultSchedulesParseStrictlyAndStayOutOfTheRigsIdentity) {
                     "rig.yaml:", "fault 'timeout': unplug or stall");
 }
 
+TEST(RigConfig, TheCameraDeviceIsAPathUnderDev) {
+  const std::string hw = *readFile(kConfigDir / "rig-maestro-uvc.yaml", 1 << 20);
+  const std::string line = "device: /dev/v4l/by-id/usb-046d_HD_Pro_Webcam_C920-video-index0";
+  ASSERT_NE(hw.find(line), std::string::npos);
+  for (const char* bad : {"/etc/passwd", "/dev/../etc/shadow", "video0", "/devices/video0",
+                          "/dev/v4l/../../etc/passwd"}) {
+    std::string t = hw;
+    t.replace(t.find(line), line.size(), std::string("device: ") + bad);
+    expectConfigError(t, "rig.yaml:", "a video device under /dev");
+  }
+  std::string ok = hw;
+  ok.replace(ok.find(line), line.size(), "device: /dev/video2");
+  EXPECT_TRUE(parseRigConfig(ok, "rig.yaml"));
+}
+
 TEST(RigConfig, HardwareRigBuildsWithoutItsDevices) {
   auto hw = loadRigConfig(kConfigDir / "rig-maestro-uvc.yaml");
   ASSERT_TRUE(hw);

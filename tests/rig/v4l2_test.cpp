@@ -2,7 +2,9 @@
 // read-back, stale and corrupt frames, stall watchdog, unplug with full re-initialisation, and a
 // capture session writing the camera's MJPEG bytes unchanged.
 
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <filesystem>
@@ -12,6 +14,7 @@
 #include "relcam/rig/fake_v4l2.h"
 #include "relcam/rig/sim_mount.h"
 #include "relcam/rig/v4l2_camera.h"
+#include "relcam/rig/v4l2_io.h"
 
 namespace relcam::rig {
 namespace {
@@ -165,6 +168,30 @@ TEST(V4l2Camera, MissingAtStart) {
   ASSERT_FALSE(r);
   EXPECT_EQ(r.error().sys_errno, ENOENT);
   EXPECT_NE(r.error().message.find("plugged in"), std::string::npos);
+}
+
+// The real system seam opens only Video4Linux character devices: anything else a job's
+// configuration names (a regular file, /dev/null, a directory) is refused before open(2), and
+// the camera reports it as a configuration error, not a transient one to retry.
+TEST(V4l2Camera, SystemIoOpensOnlyVideoDevices) {
+  SystemV4l2Io io;
+  const fs::path file =
+      fs::temp_directory_path() / ("relcam-not-a-camera-" + std::to_string(::getpid()));
+  ASSERT_TRUE(writeFileAtomic(file, std::string_view("x")));
+  for (const std::string& p : {file.string(), std::string("/dev/null"), std::string("/tmp")}) {
+    EXPECT_EQ(io.open(p.c_str(), O_RDWR | O_NONBLOCK), -ENOTTY) << p;
+  }
+  EXPECT_EQ(io.open("/dev/no-such-video-node", O_RDWR), -ENOENT);
+  ManualClock clock;
+  V4l2CameraOptions o = opts();
+  o.device = "/dev/null";
+  V4l2Camera cam(io, clock, o);
+  auto r = cam.open();
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error().code, ErrorCode::kUnsupported);  // not retried as a device hiccup
+  EXPECT_NE(r.error().message.find("not a V4L2 video device"), std::string::npos)
+      << r.error().message;
+  fs::remove(file);
 }
 
 TEST(V4l2Camera, YuyvIsConvertedToRgb) {

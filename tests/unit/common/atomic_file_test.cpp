@@ -5,17 +5,12 @@
 #include <filesystem>
 #include <fstream>
 
+#include "support/temp_dir.h"
+
 namespace relcam {
 namespace {
 
-std::filesystem::path tempDir() {
-  auto d = std::filesystem::temp_directory_path() /
-           ("relcam-test-" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
-            "-" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
-}
+std::filesystem::path tempDir() { return testing_support::testTempDir("relcam-test"); }
 
 TEST(AtomicFile, WritesAndReplaces) {
   const auto d = tempDir();

@@ -173,9 +173,28 @@ struct StitchResult {
 [[nodiscard]] Expected<void> writePanoramaExr(const std::filesystem::path& path,
                                               const StitchResult& r,
                                               const std::string& date_time = {});
-/// A Hugin project of the stitch: the equirectangular output, every image with its lens (the
-/// Brown-Conrady radial terms refitted to Hugin's a, b, c polynomial) and yaw, pitch, roll,
-/// and the control points.
+/// Hugin's lens (PanoTools): the ideal projection of horizontal field v (rectilinear, or the
+/// equidistant fisheye), then the radial polynomial r_src = (a R^3 + b R^2 + c R + 1 - a - b -
+/// c) R with R the radius over half the shorter side. R = 1 is left unchanged, so the scale
+/// there belongs to v, which therefore is fitted with a, b, c (not taken from fx alone).
+struct HuginLens {
+  double v_deg = 0, a = 0, b = 0, c = 0;
+  double rms_px = 0, max_px = 0;  ///< radial misfit against the lens over the image
+};
+/// Radial misfit of a Hugin lens against `l`: for ideal coordinates u (tan of the ray's angle
+/// for the rectilinear projection, the angle for the fisheye) out to the image corner, the
+/// distorted radius (mean over 8 azimuths, so fx != fy and tangential terms average out)
+/// against Hugin's. With `fit`, a, b, c are fitted by least squares (weight u, the area) for
+/// the given v; returns the lens with its misfit.
+[[nodiscard]] HuginLens huginMisfit(const lens::Lens& l, int w, int h, HuginLens hl, bool fit);
+/// The Hugin lens closest to `l`: v by golden-section search (a, b, c by least squares for
+/// each v), minimising the weighted RMS radial misfit.
+[[nodiscard]] HuginLens fitHuginLens(const lens::Lens& l, int w, int h);
+
+/// A Hugin project of the stitch: the equirectangular output, every image with yaw, pitch,
+/// roll, image 0 with the lens (fitHuginLens, d and e the principal point's shift) and every
+/// other image's lens and photometric response linked to it (as pto_gen links the images of
+/// one lens), and the control points.
 [[nodiscard]] std::string ptoProject(const StitchResult& r, const std::filesystem::path& dir);
 [[nodiscard]] Expected<void> writePto(const std::filesystem::path& path, const StitchResult& r,
                                       const std::filesystem::path& dir);

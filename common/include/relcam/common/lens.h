@@ -31,6 +31,7 @@
 // pixel that unproject() accepts round-trips through project() to about 1e-10 px.
 
 #include <Eigen/Core>
+#include <Eigen/LU>  // determinant()
 #include <cmath>
 #include <numbers>
 #include <optional>
