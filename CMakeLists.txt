@@ -64,7 +64,15 @@ set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "relativistic views of real places: captur
 set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_DEPENDS "ffmpeg, systemd")
-set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA "")
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_STRIP_FILES ON)  # debug information stays in the build tree
+# /etc/relcam/* are conffiles (an upgrade keeps local edits); the maintainer scripts create the
+# user, group and directories and reload udev and systemd (config/debian/).
+set(CPACK_DEBIAN_PACKAGE_CONTROL_EXTRA
+    ${PROJECT_SOURCE_DIR}/config/debian/conffiles ${PROJECT_SOURCE_DIR}/config/debian/postinst
+    ${PROJECT_SOURCE_DIR}/config/debian/prerm ${PROJECT_SOURCE_DIR}/config/debian/postrm)
+set(CPACK_DEBIAN_PACKAGE_CONTROL_STRICT_PERMISSION ON)
 include(CPack)
 
 if(RELCAM_BUILD_TESTS)

@@ -24,8 +24,9 @@ add_library(relcam_cli src/cli.cpp src/cli_render.cpp src/cli_figures.cpp src/cl
                        src/cli_jobs.cpp)
 target_sources(relcam_cli PRIVATE src/cli_plan.cpp)  # relcam plan (docs/planning.md)
 target_sources(relcam_cli PRIVATE src/cli_cluster.cpp)  # relcam cluster (docs/cluster.md)
+target_sources(relcam_cli PRIVATE src/data_dirs.cpp)  # installed or source-tree data
 # The bundled panorama the demo renders when none is given, and the data directory that
-# `relcam run` lets jobs read from.
+# `relcam run` lets jobs read from, in a build tree (installed: PREFIX/share/relcam, data_dirs.h).
 target_compile_definitions(relcam_cli PRIVATE
   RELCAM_DEFAULT_PANORAMA="${PROJECT_SOURCE_DIR}/data/panoramas/city.exr"
   RELCAM_DATA_DIR="${PROJECT_SOURCE_DIR}/data"
@@ -80,13 +81,16 @@ install(CODE "
   file(READ \"${PROJECT_SOURCE_DIR}/config/relcamd.yaml\" conf)
   string(REPLACE \"/usr/share/relcam\" \"\${prefix}/${CMAKE_INSTALL_DATADIR}/relcam\" conf \"\${conf}\")
   file(WRITE \"\$ENV{DESTDIR}\${etc}/relcam/relcamd.yaml\" \"\${conf}\")
+  # The rig configurations beside it (/etc for /usr, as Debian wants; GNUInstallDirs' relative
+  # etc would put them in /usr/etc in the .deb).
+  foreach(rig rig-sim.yaml rig-maestro-uvc.yaml)
+    file(COPY_FILE \"${PROJECT_SOURCE_DIR}/config/\${rig}\" \"\$ENV{DESTDIR}\${etc}/relcam/\${rig}\")
+  endforeach()
   message(STATUS \"Installing: \$ENV{DESTDIR}\${prefix}/lib/systemd/system/relcamd.service, relcamd.path, \${etc}/relcam/relcamd.yaml\")
 ")
 install(FILES ${PROJECT_SOURCE_DIR}/config/sysusers.d/relcam.conf DESTINATION lib/sysusers.d)
 install(FILES ${PROJECT_SOURCE_DIR}/config/tmpfiles.d/relcam.conf DESTINATION lib/tmpfiles.d)
 install(FILES ${PROJECT_SOURCE_DIR}/config/70-relcam.rules DESTINATION lib/udev/rules.d)
-install(FILES ${PROJECT_SOURCE_DIR}/config/rig-sim.yaml ${PROJECT_SOURCE_DIR}/config/rig-maestro-uvc.yaml
-        DESTINATION ${CMAKE_INSTALL_SYSCONFDIR}/relcam)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/data/panoramas DESTINATION ${CMAKE_INSTALL_DATADIR}/relcam)
 # The simulated rigs and the scene rig's calibration, in the input root /usr/share/relcam, so a
 # daemon job can capture on the simulator (config/jobs/lab-capture.yaml).

@@ -8,7 +8,7 @@ version: 1
 name: lab-capture
 capture:
   rig: rig-sim-scene.yaml
-  plan: full
+  plan: full          # the whole sphere (the default, render, shoots only what the frames see)
   overlap: 0.3
   scene: panoramas/forest.exr
 stitch:

@@ -21,6 +21,7 @@
 #include "cli_plan.h"
 #include "cli_render.h"
 #include "cli_rig.h"
+#include "data_dirs.h"
 #include "metric_options.h"
 #include "relcam/calib/cli.h"
 #include "relcam/common/atomic_file.h"
@@ -310,7 +311,7 @@ int runCli(int argc, const char* const* argv, std::istream& in, std::ostream& ou
   detail::RenderOptions preview_opts;
   CLI::App* prv = detail::addPreviewCommand(app, preview_opts);
   detail::FiguresOptions figures_opts;
-  figures_opts.panorama = RELCAM_DEFAULT_PANORAMA;
+  figures_opts.panorama = detail::dataDirs().default_panorama.string();
   CLI::App* figs = detail::addFiguresCommand(app, figures_opts);
   auto run_rig = addRigCommands(app, out, err);
   detail::PlanOptions plan_opts;

@@ -9,6 +9,7 @@
 #include <ostream>
 #include <thread>
 
+#include "data_dirs.h"
 #include "relcam/daemon/cluster.h"
 #include "relcam/daemon/job.h"
 #include "relcam/daemon/paths.h"
@@ -85,7 +86,7 @@ int waitFor(const fs::path& dir, const ClusterCliOptions& o, std::ostream& out, 
 int runSubmit(const ClusterCliOptions& o, std::ostream& out, std::ostream& err) {
   daemon::Roots roots;
   roots.inputs.push_back(fs::absolute(o.job_file).parent_path());
-  roots.inputs.push_back(RELCAM_DATA_DIR);
+  roots.inputs.push_back(detail::dataDirs().data);
   for (const auto& r : o.roots) roots.inputs.push_back(fs::absolute(r));
   auto resolved = roots.resolved();
   if (!resolved) {

@@ -11,6 +11,7 @@
 #include <ostream>
 #include <thread>
 
+#include "data_dirs.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/daemon/config.h"
 #include "relcam/daemon/runner.h"
@@ -260,8 +261,10 @@ int runLogs(const JobCliOptions& o, std::ostream& out, std::ostream& err) {
 int runForeground(const JobCliOptions& o, std::ostream& out, std::ostream& err) {
   Roots roots;
   roots.inputs.push_back(fs::absolute(o.job_file).parent_path());
-  roots.inputs.push_back(RELCAM_DATA_DIR);
-  roots.inputs.push_back(RELCAM_CONFIG_DIR);  // rig configurations and their calibrations
+  roots.inputs.push_back(detail::dataDirs().data);
+  if (detail::dataDirs().config != detail::dataDirs().data) {
+    roots.inputs.push_back(detail::dataDirs().config);
+  }  // rig configurations and their calibrations
   for (const auto& r : o.roots) roots.inputs.push_back(r);
   auto resolved = roots.resolved();
   if (!resolved) {
@@ -277,10 +280,13 @@ int runForeground(const JobCliOptions& o, std::ostream& out, std::ostream& err) 
   ro.out_dir = o.out_dir.empty() ? fs::path("out") / job->name : fs::path(o.out_dir);
   if (!o.cache_dir.empty()) {
     ro.table_cache = o.cache_dir;
+    ro.panorama_cache = fs::path(o.cache_dir) / "panoramas";
   } else if (const char* xdg = std::getenv("XDG_CACHE_HOME"); xdg && *xdg) {
     ro.table_cache = fs::path(xdg) / "relcam/tables";
+    ro.panorama_cache = fs::path(xdg) / "relcam/panoramas";
   } else if (const char* home = std::getenv("HOME"); home && *home) {
     ro.table_cache = fs::path(home) / ".cache/relcam/tables";
+    ro.panorama_cache = fs::path(home) / ".cache/relcam/panoramas";
   }
   const bool tty = isTerminal(err);
   ro.progress = [&](const Progress& p) {
@@ -374,8 +380,8 @@ std::function<std::optional<int>()> addJobCommands(CLI::App& app, std::ostream& 
   run->add_option("--out", o->out_dir, "output directory (default out/NAME)");
   run->add_option("--root", o->roots, "another directory the job may read from");
   run->add_option("--cache", o->cache_dir,
-                  "aberration table cache (default $XDG_CACHE_HOME/relcam/tables or "
-                  "~/.cache/relcam/tables)");
+                  "aberration table cache, with stitched panoramas in DIR/panoramas (default "
+                  "$XDG_CACHE_HOME/relcam/tables and .../panoramas, or under ~/.cache/relcam)");
   run->add_flag("--quiet", o->quiet, "no progress lines");
   return [=, &out, &err]() -> std::optional<int> {
     if (submit->parsed()) return runSubmit(*o, out, err);

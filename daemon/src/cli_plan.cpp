@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "cli_view.h"
+#include "data_dirs.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/daemon/job.h"
 #include "relcam/render/image.h"
@@ -89,8 +90,8 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   if (!o.job.empty()) {
     // The job's own frames, with its keyframes; its paths confined as `relcam run` does.
     daemon::Roots roots;
-    roots.inputs = {std::filesystem::absolute(o.job).parent_path(), RELCAM_DATA_DIR,
-                    RELCAM_CONFIG_DIR};
+    roots.inputs = {std::filesystem::absolute(o.job).parent_path(), dataDirs().data,
+                    dataDirs().config};
     auto resolved = roots.resolved();
     if (!resolved) return usage(resolved.error());
     auto job = daemon::loadJob(o.job, *resolved, daemon::JobLimits{});

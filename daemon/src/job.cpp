@@ -397,7 +397,7 @@ Expected<void> parseCapture(const Node& n, Job& job, const Roots& roots, const J
   // The rig configuration is read now: its errors (file:line:column) come at submit time.
   auto cfg = rig::loadRigConfig(c.rig);
   if (!cfg) return std::unexpected(at(*f.optional("rig"), f.field("rig"), cfg.error().message));
-  RELCAM_TRY(plan, f.text("plan", "full"));
+  RELCAM_TRY(plan, f.text("plan", "render"));
   const Node* plan_node = f.optional("plan");
   std::optional<rig::Region> region;
   if (plan.starts_with("region:")) {
@@ -435,6 +435,7 @@ Expected<void> parseCapture(const Node& n, Job& job, const Roots& roots, const J
     c.scene = scene;
   }
   if (auto ok = f.finish(); !ok) return std::unexpected(ok.error());
+  c.max_shots = limits.max_shots;
   if (plan != "render") {
     rig::PlanRequest rq;
     rq.hfov_deg = cfg->camera.hfov_deg;

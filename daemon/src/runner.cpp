@@ -184,6 +184,7 @@ nlohmann::json RunResult::toJson() const {
                     {"capture_ms", capture_ms}};
     j["stitch"] = stitch;
     j["stitch"]["stitched_now"] = stitched_now;
+    j["stitch"]["from_cache"] = panorama_from_cache;
     j["stitch"]["stitch_ms"] = stitch_ms;
   }
   return j;
@@ -326,6 +327,7 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
     res.capture_ms = st->capture_ms;
     res.stitch_ms = st->stitch_ms;
     res.stitched_now = st->stitched_now;
+    res.panorama_from_cache = st->from_cache;
     if (!st->completed) {
       res.total_ms = msSince(t_start);
       log("stopped before the render (the capture set is kept)");

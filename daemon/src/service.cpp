@@ -395,6 +395,7 @@ bool Service::startIn(int s) {
                         {"job_file", spool_->jobFile({id, JobPlace::kCur}).string()},
                         {"out_dir", (cfg_.roots.output / id).string()},
                         {"cache", (cfg_.cache_dir / "tables").string()},
+                        {"panorama_cache", (cfg_.cache_dir / "panoramas").string()},
                         {"threads", cfg_.threads},
                         {"inputs", inputs},
                         {"limits", limitsToJson(cfg_.limits)}};

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <memory>
 #include <optional>
+#include <span>
 #include <thread>
 
 #include "relcam/calib/calibration_file.h"
@@ -90,6 +91,24 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
   if (!r) return std::unexpected(r.error());
   auto plan = jobPlan(job, r->camera->info());
   if (!plan) return std::unexpected(plan.error());
+  if (c.plan == "render") {
+    // Checked at parse time for the other plans.
+    if (auto ok = plan->checkLimits(
+            rig::MountLimits{cfg->mount.pan.limits, cfg->mount.tilt.limits, std::nullopt});
+        !ok) {
+      return std::unexpected(ok.error());
+    }
+    if (c.max_shots > 0 && plan->shots().size() > std::size_t(c.max_shots)) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("capture: the plan from the render has {} shots, more than the "
+                              "limit of {}",
+                              plan->shots().size(), c.max_shots));
+    }
+    if (o.log) {
+      o.log(fmt::format("capture: {} shots cover what the frames see (plan: render)",
+                        plan->shots().size()));
+    }
+  }
   rig::CaptureOptions co;
   co.out_dir = dir;
   co.resume = true;
@@ -208,6 +227,73 @@ Expected<std::string> stitchKey(const Job& job, const rig::CaptureSet& set) {
   return fmt::format("{:016x}", XXH3_64bits(s.data(), s.size()));
 }
 
+/// The shared panorama cache's key: SHA-256 (jobs are untrusted: another job must not be able
+/// to make a panorama that answers for this one) of the calibration's bytes, the stitch options
+/// and every shot's SHA-256.
+Expected<std::string> panoramaCacheKey(const Job& job, const rig::CaptureSet& set) {
+  auto cal = readFile(job.stitch->calibration, 64u << 20);
+  if (!cal) return std::unexpected(cal.error());
+  std::string s =
+      fmt::format("relcam-panorama/1|{}|{}|{}",
+                  rig::sha256Hex({reinterpret_cast<const std::uint8_t*>(cal->data()), cal->size()}),
+                  job.stitch->width, job.stitch->bands);
+  for (const auto& shot : set.shots) s += fmt::format("|{}:{}", shot.index, shot.sha256);
+  return rig::sha256Hex({reinterpret_cast<const std::uint8_t*>(s.data()), s.size()});
+}
+
+constexpr std::size_t kMaxCachedPanoramaBytes = std::size_t(2) << 30;
+
+std::string sha256Of(const std::string& bytes) {
+  return rig::sha256Hex({reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()});
+}
+
+/// A cached panorama for `key` into `dst` (atomically), with its stitch summary and report;
+/// nullopt when there is none or it does not match its recorded SHA-256 (then it is stitched
+/// and cached again). Only writing `dst` can fail the job.
+Expected<std::optional<nlohmann::json>> panoramaFromCache(const fs::path& cache,
+                                                          const std::string& key,
+                                                          const fs::path& dst,
+                                                          const RunOptions& o) {
+  auto meta_text = readFile(cache / (key + ".json"), 16u << 20);
+  if (!meta_text) return std::optional<nlohmann::json>{};
+  auto meta = nlohmann::json::parse(*meta_text, nullptr, false);
+  if (meta.is_discarded() || !meta.is_object() || meta.value("schema", 0) != 1) {
+    return std::optional<nlohmann::json>{};
+  }
+  auto bytes = readFile(cache / (key + ".exr"), kMaxCachedPanoramaBytes);
+  if (!bytes || sha256Of(*bytes) != meta.value("sha256", "")) {
+    if (o.log)
+      o.log(fmt::format("panorama cache: {}.exr is missing or damaged: stitching again", key));
+    return std::optional<nlohmann::json>{};
+  }
+  if (auto ok = writeFileAtomic(dst, std::as_bytes(std::span(bytes->data(), bytes->size()))); !ok) {
+    return std::unexpected(ok.error());
+  }
+  return std::optional<nlohmann::json>{std::move(meta)};
+}
+
+/// Stores a stitched panorama in the cache: the image first, then its record (a record names
+/// only a whole image). A failure is a warning: the job has its panorama.
+void panoramaToCache(const fs::path& cache, const std::string& key, const fs::path& src,
+                     const nlohmann::json& summary, const nlohmann::json& report,
+                     const RunOptions& o) {
+  auto warn = [&](const Error& e) {
+    if (o.log) o.log(fmt::format("panorama cache: warning: not stored: {}", e.describe()));
+  };
+  std::error_code ec;
+  fs::create_directories(cache, ec);
+  auto bytes = readFile(src, kMaxCachedPanoramaBytes);
+  if (!bytes) return warn(bytes.error());
+  if (auto ok = writeFileAtomic(cache / (key + ".exr"),
+                                std::as_bytes(std::span(bytes->data(), bytes->size())));
+      !ok) {
+    return warn(ok.error());
+  }
+  const nlohmann::json meta = {
+      {"schema", 1}, {"sha256", sha256Of(*bytes)}, {"summary", summary}, {"report", report}};
+  if (auto ok = writeFileAtomic(cache / (key + ".json"), meta.dump() + "\n"); !ok) warn(ok.error());
+}
+
 nlohmann::json stitchSummary(const calib::StitchResult& r) {
   std::size_t by_features = 0;
   for (const auto& s : r.shots) by_features += s.from_features ? 1 : 0;
@@ -258,6 +344,33 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
       return st;
     }
   }
+  // Stitched before, by this or another job, from the same images, calibration and options.
+  std::string cache_key;
+  if (!o.panorama_cache.empty()) {
+    auto ck = panoramaCacheKey(job, *set);
+    if (!ck) return std::unexpected(ck.error());
+    cache_key = *ck;
+    auto cached = panoramaFromCache(o.panorama_cache, cache_key, st.path, o);
+    if (!cached) return std::unexpected(cached.error());
+    if (*cached) {
+      st.stitch = (**cached).value("summary", nlohmann::json::object());
+      if (auto ok =
+              writeFileAtomic(o.out_dir / "stitch-report.json",
+                              (**cached).value("report", nlohmann::json::object()).dump(2) + "\n");
+          !ok) {
+        return std::unexpected(ok.error());
+      }
+      const nlohmann::json j = {{"schema", 1}, {"key", *key}, {"summary", st.stitch}};
+      if (auto ok = writeFileAtomic(state, j.dump() + "\n"); !ok)
+        return std::unexpected(ok.error());
+      if (o.log)
+        o.log(fmt::format("stitch: the panorama cache has it ({})", cache_key.substr(0, 16)));
+      st.from_cache = true;
+      st.completed = true;
+      report("stitch", 1, 1, 1.0);
+      return st;
+    }
+  }
   if (o.should_stop && o.should_stop()) return st;
   report("stitch", 0, 1, 0.0);
   auto cal = calib::readCalibration(job.stitch->calibration);
@@ -287,8 +400,8 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
   }
   // The report with its timings beside the panorama; the panorama's own metadata without them,
   // so that the same capture stitches to the same bytes.
-  if (auto ok =
-          writeFileAtomic(o.out_dir / "stitch-report.json", calib::stitchReport(*r).dump(2) + "\n");
+  const nlohmann::json stitch_report = calib::stitchReport(*r);
+  if (auto ok = writeFileAtomic(o.out_dir / "stitch-report.json", stitch_report.dump(2) + "\n");
       !ok) {
     return std::unexpected(ok.error());
   }
@@ -299,6 +412,9 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
   st.stitch_ms = msSince(t0);
   st.stitch = stitchSummary(*r);
   st.stitched_now = true;
+  if (!cache_key.empty()) {
+    panoramaToCache(o.panorama_cache, cache_key, st.path, st.stitch, stitch_report, o);
+  }
   const nlohmann::json j = {{"schema", 1}, {"key", *key}, {"summary", st.stitch}};
   if (auto ok = writeFileAtomic(state, j.dump() + "\n"); !ok) return std::unexpected(ok.error());
   st.completed = true;

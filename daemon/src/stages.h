@@ -23,6 +23,7 @@ struct PanoramaStages {
   std::string date_time;
   int shots_total = 0, shots_captured = 0, shots_skipped = 0, retries = 0;
   bool stitched_now = false;
+  bool from_cache = false;  ///< the panorama came from RunOptions::panorama_cache
   double capture_ms = 0.0, stitch_ms = 0.0;
   nlohmann::json stitch;  ///< the stitch's summary (coverage, residuals, shots, diagnostics)
 };

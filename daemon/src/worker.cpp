@@ -113,6 +113,7 @@ class Worker {
     RunOptions ro;
     ro.out_dir = cmd.value("out_dir", "");
     ro.table_cache = cmd.value("cache", "");
+    ro.panorama_cache = cmd.value("panorama_cache", "");
     ro.threads = cmd.value("threads", 0);
     ro.should_stop = [this] { return stop_.load(); };
     ro.renderers = &renderers_;

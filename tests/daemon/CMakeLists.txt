@@ -11,6 +11,14 @@ relcam_add_test(relcamd_test LABELS daemon
 target_compile_definitions(relcamd_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(relcamd_test relcamd relcam-worker)
 
+# Every config/jobs/*.yaml through relcamd (the README's main job among them). Label "examples":
+# in the dev run, not the sanitizer run (CMakePresets.json), where relcamd_test's smaller jobs
+# cover the same stages.
+relcam_add_test(relcam_examples_test LABELS examples
+  SOURCES examples_test.cpp LIBS relcam::cli fmt::fmt nlohmann_json::nlohmann_json)
+target_compile_definitions(relcam_examples_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(relcam_examples_test relcamd relcam-worker)
+
 # relcam cluster: the Slurm seam with a fake, the stages in process, and a one-node Slurm
 # cluster (scripts/slurm-local.sh; skipped with the reason where not root or not installed).
 relcam_add_test(relcam_cluster_test LABELS daemon
@@ -27,6 +35,12 @@ set_tests_properties(relcamd.unit PROPERTIES LABELS "daemon")
 
 add_test(NAME relcam.install COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_install.sh ${PROJECT_BINARY_DIR})
 set_tests_properties(relcam.install PROPERTIES LABELS "daemon")
+
+# The .deb (cpack -G DEB): its files, conffiles, dependencies and scripts, and the relcam in it
+# rendering from its own data. Label "package": the dev run (packaging the sanitizer build
+# checks nothing more).
+add_test(NAME relcam.deb COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/check_deb.sh ${PROJECT_BINARY_DIR})
+set_tests_properties(relcam.deb PROPERTIES LABELS "package" TIMEOUT 600)
 
 # relcamd's logging: the JOURNAL_STREAM match, the journal fields and the stderr form
 # (daemon/include/relcam/daemon/journal.h); the read-back from journald skips without one.

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "relcam/daemon/job.h"
+#include "relcam/render/image.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -456,6 +457,161 @@ TEST(StagedRunner, DeviceFaultsAreWaitedOutOrFailAndResume) {
   ASSERT_FALSE(refused);
   EXPECT_NE(refused.error().describe().find("device_wait_s"), std::string::npos)
       << refused.error().describe();
+  if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+}
+
+/// A capture planned from the render (the default plan) shoots fewer shots than the full
+/// sphere, and the frames rendered from its panorama match those from a full-sphere capture of
+/// the same simulated scene: every pixel finds a source (no uncaptured direction is sampled).
+TEST(StagedRunner, ARenderPlannedCaptureRendersLikeAFullSphere) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("relcam-staged-plan-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::string full_text = test::writeCaptureJob(dir, "full", 1, 512);
+  // A forward view at 0.6c: its sources are a cone about the direction of motion.
+  const auto render_at = full_text.find("render:");
+  full_text = full_text.substr(0, render_at) + R"(render:
+  metric: {kind: minkowski, beta: 0.6}
+  camera: {width: 96, height: 54, fov_deg: 60}
+outputs: {png: false, exr: true}
+)";
+  std::string planned_text = full_text;
+  planned_text.replace(planned_text.find("  plan: full\n"), 13, "");
+  planned_text.replace(planned_text.find("name: full"), 10, "name: planned");
+  Roots roots;
+  roots.inputs = {dir, fs::path(RELCAM_SOURCE_DIR) / "data"};
+  roots = *roots.resolved();
+  auto full = parseJob(full_text, "full.yaml", roots, JobLimits{});
+  ASSERT_TRUE(full) << full.error().describe();
+  auto planned = parseJob(planned_text, "planned.yaml", roots, JobLimits{});
+  ASSERT_TRUE(planned) << planned.error().describe();
+  EXPECT_EQ(planned->capture->plan, "render") << "the default plan is the render's";
+  auto run = [&](const Job& job, const std::string& out) {
+    RunOptions o;
+    o.out_dir = dir / out;
+    o.threads = 2;
+    auto r = runJob(job, o);
+    EXPECT_TRUE(r) << r.error().describe();
+    return r ? *r : RunResult{};
+  };
+  const RunResult rf = run(*full, "full");
+  const RunResult rp = run(*planned, "planned");
+  ASSERT_TRUE(rf.completed && rp.completed);
+  EXPECT_EQ(rf.shots_captured, 48);
+  EXPECT_GT(rp.shots_captured, 0);
+  EXPECT_LT(rp.shots_captured, rf.shots_captured * 2 / 3) << "the plan saves a third or more";
+  auto a = render::loadImage(dir / "full/frame_00000.exr");
+  auto b = render::loadImage(dir / "planned/frame_00000.exr");
+  ASSERT_TRUE(a && b);
+  ASSERT_EQ(a->width, b->width);
+  float min_alpha = 1.0f;
+  for (std::size_t i = 3; i < b->rgba.size(); i += 4) min_alpha = std::min(min_alpha, b->rgba[i]);
+  EXPECT_GT(min_alpha, 0.99f) << "a pixel sampled a direction the planned capture left out";
+  const auto q = render::compareImages(*b, *a);
+  std::cerr << fmt::format("[plan] shots {} of {}; frame PSNR {:.1f} dB, SSIM {:.4f}\n",
+                           rp.shots_captured, rf.shots_captured, q.psnr_db, q.ssim);
+  EXPECT_GT(q.psnr_db, 35.0);
+  EXPECT_GT(q.ssim, 0.97);
+  if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+}
+
+/// The panorama cache: a second job on the same capture set, calibration and stitch options
+/// copies the first one's panorama (the same bytes) instead of stitching; other options stitch;
+/// a damaged cache entry is stitched and stored again.
+TEST(StagedRunner, APanoramaCacheSharesAStitchAcrossJobs) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("relcam-staged-cache-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "sets");
+  std::string text = test::writeCaptureJob(dir, "set", 2);
+  Roots roots;
+  roots.inputs = {dir, fs::path(RELCAM_SOURCE_DIR) / "data"};
+  roots = *roots.resolved();
+  text.replace(text.find("plan: full"), 10, "plan: region:-20:20:-10:10");
+  auto capture = parseJob(text, "set.yaml", roots, JobLimits{});
+  ASSERT_TRUE(capture) << capture.error().describe();
+  RunOptions oc;
+  oc.out_dir = dir / "sets/a";
+  oc.threads = 2;
+  ASSERT_TRUE(runJob(*capture, oc));
+  auto setJob = [&](const std::string& name, int width, double beta) {
+    auto j = parseJob(fmt::format(R"(version: 1
+name: {}
+capture_set: sets/a/capture
+stitch: {{calibration: calibration.yaml, width: {}}}
+render:
+  metric: {{kind: minkowski, beta: {}}}
+  camera: {{width: 16, height: 9}}
+)",
+                                  name, width, beta),
+                      name + ".yaml", roots, JobLimits{});
+    EXPECT_TRUE(j) << j.error().describe();
+    return *j;
+  };
+  std::vector<std::string> log;
+  auto run = [&](const Job& job, const std::string& out) {
+    RunOptions o;
+    o.out_dir = dir / out;
+    o.threads = 2;
+    o.panorama_cache = dir / "panoramas";
+    o.log = [&](std::string_view m) { log.emplace_back(m); };
+    auto r = runJob(job, o);
+    EXPECT_TRUE(r) << r.error().describe();
+    return r ? *r : RunResult{};
+  };
+  auto cacheEntries = [&] {
+    std::size_t n = 0;
+    for (const auto& e : fs::directory_iterator(dir / "panoramas")) {
+      n += e.path().extension() == ".exr" ? 1 : 0;
+    }
+    return n;
+  };
+
+  const RunResult first = run(setJob("first", 256, 0.5), "first");
+  EXPECT_TRUE(first.stitched_now);
+  EXPECT_FALSE(first.panorama_from_cache);
+  EXPECT_EQ(cacheEntries(), 1u);
+  // Another job (another render) on the same set and stitch: from the cache, the same bytes.
+  const RunResult second = run(setJob("second", 256, 0.9), "second");
+  EXPECT_FALSE(second.stitched_now);
+  EXPECT_TRUE(second.panorama_from_cache);
+  EXPECT_TRUE(second.toJson()["stitch"]["from_cache"].get<bool>());
+  EXPECT_TRUE(slurp(dir / "first/panorama.exr") == slurp(dir / "second/panorama.exr"));
+  EXPECT_EQ(nlohmann::json::parse(slurp(dir / "second/stitch-report.json")),
+            nlohmann::json::parse(slurp(dir / "first/stitch-report.json")));
+  EXPECT_EQ(second.stitch, first.stitch);
+  EXPECT_TRUE(std::any_of(log.begin(), log.end(), [](const std::string& m) {
+    return m.starts_with("stitch: the panorama cache has it");
+  }));
+  // Another width is another panorama.
+  const RunResult wider = run(setJob("wider", 320, 0.5), "wider");
+  EXPECT_TRUE(wider.stitched_now);
+  EXPECT_EQ(cacheEntries(), 2u);
+  // A damaged entry (one byte changed) is not used: stitched again, stored again, and the
+  // panorama is the first run's bytes.
+  fs::path entry;
+  for (const auto& e : fs::directory_iterator(dir / "panoramas")) {
+    if (e.path().extension() == ".exr" && slurp(e.path()) == slurp(dir / "first/panorama.exr")) {
+      entry = e.path();
+    }
+  }
+  ASSERT_FALSE(entry.empty());
+  {
+    std::fstream f(entry, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(std::streamoff(fs::file_size(entry) / 2));
+    f.put('\x5a');
+  }
+  log.clear();
+  const RunResult third = run(setJob("third", 256, 0.5), "third");
+  EXPECT_TRUE(third.stitched_now);
+  EXPECT_FALSE(third.panorama_from_cache);
+  EXPECT_TRUE(std::any_of(log.begin(), log.end(), [](const std::string& m) {
+    return m.find("is missing or damaged: stitching again") != std::string::npos;
+  }));
+  EXPECT_TRUE(slurp(dir / "third/panorama.exr") == slurp(dir / "first/panorama.exr"));
+  EXPECT_TRUE(slurp(entry) == slurp(dir / "first/panorama.exr"))
+      << "the entry was not stored again";
   if (!::testing::Test::HasFailure()) fs::remove_all(dir);
 }
 

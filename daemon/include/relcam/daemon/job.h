@@ -32,13 +32,16 @@ struct JobOutputs {
 /// The capture stage (docs/jobs.md "Capture and stitch"): the rig shoots the job's panorama.
 struct CaptureStage {
   std::filesystem::path rig;  ///< rig configuration, resolved inside the input roots
-  std::string plan = "full";  ///< full | render (only what the frames see) | region:Y0:Y1:P0:P1
-  double overlap = 0.25;      ///< of neighbouring frames
-  int max_attempts = 3;       ///< per shot, first try included
+  std::string plan =
+      "render";           ///< render (what the frames see; default) | full | region:Y0:Y1:P0:P1
+  double overlap = 0.25;  ///< of neighbouring frames
+  int max_attempts = 3;   ///< per shot, first try included
   /// Seconds to wait for a device that a fault took away (unplugged) before the job fails;
   /// 0 = fail once max_attempts are spent.
   double device_wait_s = 0.0;
   std::size_t plan_shots = 0;  ///< shots of a full or region plan (known when parsed)
+  /// limits.max_shots when parsed: a render plan, made when the job runs, is checked then.
+  int max_shots = 0;
   /// Simulated camera only: the far environment it photographs (a panorama file).
   std::optional<std::filesystem::path> scene;
 };

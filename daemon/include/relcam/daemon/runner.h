@@ -47,6 +47,9 @@ class RendererCache {
 struct RunOptions {
   std::filesystem::path out_dir;
   std::filesystem::path table_cache;  ///< empty: no table cache on disk
+  /// Stitched panoramas shared by jobs, keyed by the SHA-256 of the images, the calibration and
+  /// the stitch options (KEY.exr and KEY.json); empty: none.
+  std::filesystem::path panorama_cache;
   int threads = 0;
   /// Called after each stage step (from the running thread).
   std::function<void(const Progress&)> progress;
@@ -68,6 +71,7 @@ struct RunResult {
   int shots_total = 0, shots_captured = 0, shots_skipped = 0, shot_retries = 0;
   double capture_ms = 0.0, stitch_ms = 0.0;
   bool stitched_now = false;
+  bool panorama_from_cache = false;  ///< the stitch was found in RunOptions::panorama_cache
   nlohmann::json stitch;
   [[nodiscard]] nlohmann::json toJson() const;
 };
