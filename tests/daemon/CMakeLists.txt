@@ -9,7 +9,7 @@ relcam_add_test(relcamd_test LABELS daemon
   SOURCES relcamd_test.cpp bad_jobs.cpp
   LIBS relcam::cli fmt::fmt nlohmann_json::nlohmann_json)
 target_compile_definitions(relcamd_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(relcamd_test relcamd relcam-worker)
+add_dependencies(relcamd_test relcamd relcam-worker relcam)
 
 # Every config/jobs/*.yaml through relcamd (the README's main job among them). Label "examples":
 # in the dev run, not the sanitizer run (CMakePresets.json), where relcamd_test's smaller jobs

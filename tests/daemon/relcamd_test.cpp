@@ -4,6 +4,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <poll.h>
+#include <pty.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/prctl.h>
@@ -12,6 +13,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstring>
@@ -234,6 +236,83 @@ TEST_F(RelcamdTest, AnInotifyQueueOverflowRescansAndFindsTheDroppedJob) {
   }
   EXPECT_EQ(left, std::size_t(max_events + 64));
   EXPECT_TRUE(fs::is_empty(d.state() / "spool/failed"));
+  ::kill(d.pid(), SIGTERM);
+  EXPECT_EQ(d.wait(10.0), std::optional<int>(0));
+}
+
+// `relcam status JOB --wait` on a terminal (a pty): one line redrawn in place with `\r`, its bar
+// and frame count rising as the job renders, then the final line and exit 0. Through a pipe (the
+// in-process CLI's string stream) the same command prints the final line alone.
+TEST_F(RelcamdTest, StatusWaitOnATerminalRedrawsAProgressBar) {
+  Relcamd d(dir_);
+  d.start();
+  // 400 small frames: about 2 s here, some 20 redraws at relcam's 100 ms.
+  const std::string id = d.submit(writeJob("bar", smallJob("bar", 400)));
+  int master = -1;
+  const pid_t pid = ::forkpty(&master, nullptr, nullptr, nullptr);
+  ASSERT_GE(pid, 0) << std::strerror(errno);
+  if (pid == 0) {
+    const std::string bin = std::string(RELCAM_BINARY_DIR) + "/relcam";
+    const std::string cfg = d.config().string();
+    ::execl(bin.c_str(), bin.c_str(), "status", id.c_str(), "--wait", "--config", cfg.c_str(),
+            static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  std::string out;
+  const auto t0 = Clock::now();
+  bool timed_out = true;
+  while (secondsSince(t0) < 120.0) {
+    pollfd p{master, POLLIN, 0};
+    if (::poll(&p, 1, 200) <= 0) continue;
+    char buf[4096];
+    const ssize_t n = ::read(master, buf, sizeof buf);
+    if (n <= 0) {  // EIO once relcam has exited and closed the terminal
+      timed_out = false;
+      break;
+    }
+    out.append(buf, std::size_t(n));
+  }
+  if (timed_out) ::kill(pid, SIGKILL);
+  int st = 0;
+  ASSERT_EQ(::waitpid(pid, &st, 0), pid);
+  ::close(master);
+  ASSERT_FALSE(timed_out) << out;
+  EXPECT_TRUE(WIFEXITED(st) && WEXITSTATUS(st) == 0) << out;
+
+  // Each redraw starts with '\r' (the terminal turns the final '\n' into "\r\n").
+  std::vector<std::string> lines;
+  for (std::size_t at = 0; at <= out.size();) {
+    const std::size_t end = std::min(out.find('\r', at), out.size());
+    std::string seg = out.substr(at, end - at);
+    while (!seg.empty() && seg.back() == '\n') seg.pop_back();
+    if (!seg.empty()) lines.push_back(seg);
+    at = end + 1;
+  }
+  ASSERT_FALSE(lines.empty()) << out;
+  int last_done = -1, last_hashes = -1, in_between = 0;
+  for (const std::string& l : lines) {
+    EXPECT_EQ(l.find(id), 0u) << l;
+    const auto slash = l.find("/400 ");
+    if (slash == std::string::npos) continue;  // queued: no frame count yet
+    const int done = std::atoi(l.substr(l.rfind(' ', slash) + 1).c_str());
+    const auto open = l.find(" [");
+    ASSERT_NE(open, std::string::npos) << l;
+    const int hashes = int(std::count(l.begin() + long(open), l.begin() + long(open) + 23, '#'));
+    EXPECT_GE(done, last_done) << l;
+    EXPECT_GE(hashes, last_hashes) << l;
+    if (done > 0 && done < 400) ++in_between;
+    last_done = done;
+    last_hashes = hashes;
+  }
+  EXPECT_GE(in_between, 3) << "the bar was not redrawn while the job ran:\n" << out;
+  EXPECT_NE(lines.back().find("done"), std::string::npos) << lines.back();
+  EXPECT_NE(lines.back().find("[####################] 100% 400/400"), std::string::npos)
+      << lines.back();
+
+  std::string piped;
+  ASSERT_EQ(d.cli({"status", id, "--wait"}, &piped), 0);
+  EXPECT_EQ(piped.find('\r'), std::string::npos) << piped;
+  EXPECT_EQ(std::count(piped.begin(), piped.end(), '\n'), 1) << piped;
   ::kill(d.pid(), SIGTERM);
   EXPECT_EQ(d.wait(10.0), std::optional<int>(0));
 }
