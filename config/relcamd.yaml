@@ -5,8 +5,13 @@
 # i.e. /var/lib/relcamd), else /var/lib/relcamd.
 # state_dir: /var/lib/relcamd
 
-# Aberration tables by parameter hash. Default: $CACHE_DIRECTORY, else STATE/cache.
+# Aberration tables by parameter hash (CACHE/tables) and stitched panoramas by capture-set hash
+# (CACHE/panoramas). Default: $CACHE_DIRECTORY, else STATE/cache.
 # cache_dir: /var/cache/relcamd
+
+# The caches' size: after every job, least recently used entries are removed until tables and
+# panoramas together fit (docs/jobs.md). 0: no limit.
+cache_max_mb: 10240
 
 # Job outputs go to OUTPUT_ROOT/JOB_ID/. Default: STATE/output.
 # output_root: /var/lib/relcamd/output

@@ -5,7 +5,8 @@ pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
 # relcam_daemon: the job schema and validation, the checkpointed runner and the worker process
 # that relcamd starts to run jobs (it links the renderer).
 add_library(relcam_daemon_core src/paths.cpp src/config.cpp src/spool.cpp src/service.cpp
-                               src/journal.cpp src/relcamd_cli.cpp)
+                               src/journal.cpp src/relcamd_cli.cpp
+                               src/cache.cpp)
 add_library(relcam::daemon_core ALIAS relcam_daemon_core)
 target_include_directories(relcam_daemon_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(relcam_daemon_core PUBLIC relcam::common nlohmann_json::nlohmann_json

@@ -292,7 +292,13 @@ Expected<long long> MapReader::optionalInteger(std::string_view key, long long f
                                                long long min, long long max) {
   const Node* n = optional(key);
   if (n == nullptr) return fallback;
-  return asInteger(*n, min, max);
+  auto v = asInteger(*n, min, max);
+  if (!v) {
+    Error e = v.error();  // file:line:column, then the field it is about
+    e.message = fmt::format("{}: {}", key, e.message);
+    return std::unexpected(std::move(e));
+  }
+  return v;
 }
 
 Expected<void> MapReader::finish() const {

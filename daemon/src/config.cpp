@@ -107,6 +107,10 @@ Expected<DaemonConfig> loadDaemonConfig(const fs::path& path) {
   auto threads = m->optionalInteger("threads", 0, 0, 256);
   if (!threads) return std::unexpected(threads.error());
   c.threads = int(*threads);
+  auto cache_mb = m->optionalInteger("cache_max_mb",
+                                     static_cast<long long>(c.cache_max_bytes >> 20), 0, 1LL << 30);
+  if (!cache_mb) return std::unexpected(cache_mb.error());
+  c.cache_max_bytes = std::uintmax_t(*cache_mb) << 20;
   if (const yaml::Node* ln = m->optional("limits")) {
     auto l = yaml::MapReader::of(*ln, "limits");
     if (!l) return std::unexpected(l.error());

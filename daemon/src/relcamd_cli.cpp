@@ -83,6 +83,11 @@ int relcamdMain(int argc, const char* const* argv) {
     auto roots = c.roots.resolved();
     fmt::print("config: {}\nstate_dir: {}\ncache_dir: {}\noutput_root: {}\n", c.source,
                c.state_dir.string(), c.cache_dir.string(), c.roots.output.string());
+    if (c.cache_max_bytes == 0) {
+      fmt::print("cache_max_mb: 0 (no limit)\n");
+    } else {
+      fmt::print("cache_max_mb: {}\n", c.cache_max_bytes >> 20);
+    }
     for (const auto& r : c.roots.inputs) fmt::print("input_root: {}\n", r.string());
     fmt::print("limits: {}x{} px, {} frames, {:.3g} samples per job\nthreads: {}\n",
                c.limits.max_width, c.limits.max_height, c.limits.max_frames,

@@ -24,6 +24,7 @@
 #include <set>
 
 #include "relcam/common/yaml.h"
+#include "relcam/daemon/cache.h"
 #include "relcam/daemon/journal.h"
 #include "relcam/daemon/runner.h"
 #include "relcam/daemon/spool.h"
@@ -126,6 +127,8 @@ class Service {
   /// What the scheduler reads of a job file (its priority, whether it captures), once each;
   /// the worker parses and validates the whole job.
   Queued peek(const std::string& id, JobPlace place);
+  /// The caches back within cfg_.cache_max_bytes (at start and after every job).
+  void pruneCaches();
   std::map<std::string, Queued> queued_;
 };
 
@@ -135,6 +138,7 @@ Expected<void> Service::setup() {
   if (!sp) return std::unexpected(sp.error());
   spool_.emplace(std::move(*sp));
   spool_->cleanTmp(24 * 3600.0);
+  pruneCaches();
 
   sigset_t mask;
   sigemptyset(&mask);
@@ -177,6 +181,20 @@ Expected<void> Service::setup() {
     epoll_ctl(epfd_, EPOLL_CTL_ADD, tfd_, &ev);
   }
   return {};
+}
+
+void Service::pruneCaches() {
+  if (cfg_.cache_max_bytes == 0) return;
+  const CachePruneResult r = pruneCache(cfg_.cache_dir, cfg_.cache_max_bytes);
+  for (const std::string& e : r.errors) log(4, "", fmt::format("cache: cannot remove {}", e));
+  if (r.entries_removed > 0) {
+    log(6, "",
+        fmt::format("cache: removed {} least recently used entr{} ({:.1f} MB); {:.1f} MB of "
+                    "{:.0f} MB in use",
+                    r.entries_removed, r.entries_removed == 1 ? "y" : "ies",
+                    double(r.bytes_removed) / (1 << 20), double(r.bytes_kept) / (1 << 20),
+                    double(cfg_.cache_max_bytes) / (1 << 20)));
+  }
 }
 
 void Service::reload() {
@@ -505,6 +523,7 @@ void Service::onWorkerLine(int s, const nlohmann::json& ev) {
   }
   sl.busy = false;
   sl.id.clear();
+  pruneCaches();
 }
 
 void Service::onWorkerGone(int s) {

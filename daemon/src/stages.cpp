@@ -14,6 +14,7 @@
 #include "relcam/calib/calibration_file.h"
 #include "relcam/calib/stitch.h"
 #include "relcam/common/atomic_file.h"
+#include "relcam/daemon/cache.h"
 #include "relcam/render/panorama.h"
 #include "relcam/render/visibility.h"
 #include "relcam/rig/capture_session.h"
@@ -269,6 +270,8 @@ Expected<std::optional<nlohmann::json>> panoramaFromCache(const fs::path& cache,
   if (auto ok = writeFileAtomic(dst, std::as_bytes(std::span(bytes->data(), bytes->size()))); !ok) {
     return std::unexpected(ok.error());
   }
+  touchCacheFile(cache / (key + ".exr"));  // its last use, for relcamd's pruning (cache.h)
+  touchCacheFile(cache / (key + ".json"));
   return std::optional<nlohmann::json>{std::move(meta)};
 }
 

@@ -110,6 +110,9 @@ Expected<GpuTable> makeGpuTable(const physics::MetricParams& params, physics::Ma
           loaded->info().options.budget_rad == bo.budget_rad) {
         table.emplace(std::move(*loaded));
         rep.cached = true;
+        // Its last use, for relcamd's least-recently-used pruning (daemon/cache.h).
+        std::filesystem::last_write_time(cache_file, std::filesystem::file_time_type::clock::now(),
+                                         ec);
       }
     }
   }

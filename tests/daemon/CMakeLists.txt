@@ -1,7 +1,7 @@
 # The daemon: job files, paths, the spool, the checkpointed runner (in-process) and relcamd
 # itself as a process (sd_notify, end to end, crash safety, hostile input).
 relcam_add_test(relcam_daemon_test LABELS unit
-  SOURCES job_test.cpp job_fuzz_test.cpp spool_test.cpp runner_test.cpp bad_jobs.cpp
+  SOURCES job_test.cpp job_fuzz_test.cpp spool_test.cpp runner_test.cpp bad_jobs.cpp cache_test.cpp
   LIBS relcam::daemon fmt::fmt)
 target_compile_definitions(relcam_daemon_test PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

@@ -317,6 +317,61 @@ TEST_F(RelcamdTest, StatusWaitOnATerminalRedrawsAProgressBar) {
   EXPECT_EQ(d.wait(10.0), std::optional<int>(0));
 }
 
+// cache_max_mb: after each job relcamd keeps its caches within the budget, least recently used
+// first. Two jobs of 300 tables each (about 2.4 kB a table) overflow 1 MB; the first job's go,
+// the second's stay, and a re-run of the second builds none.
+TEST_F(RelcamdTest, CachesArePrunedToTheirBudgetLeastRecentlyUsedFirst) {
+  Relcamd d(dir_);
+  std::ofstream(d.config(), std::ios::app) << "cache_max_mb: 1\n";
+  d.start();
+  auto job = [&](const std::string& name, double r0, double r1) {
+    std::string text = smallJob(name, 300);
+    const std::string keys = "[[0, 12], [1, 4]]";
+    text.replace(text.find(keys), keys.size(), fmt::format("[[0, {}], [1, {}]]", r0, r1));
+    return d.submit(writeJob(name, text));
+  };
+  auto tables = [&] {
+    std::uintmax_t bytes = 0;
+    std::size_t n = 0;
+    for (const auto& e : fs::directory_iterator(d.state() / "cache/tables")) {
+      if (e.path().extension() != ".lut") continue;
+      std::error_code ec;  // a table being pruned just now is not counted
+      const std::uintmax_t size = e.file_size(ec);
+      if (ec) continue;
+      bytes += size;
+      ++n;
+    }
+    return std::pair{n, bytes};
+  };
+  const std::string first = job("first", 30, 20);
+  ASSERT_TRUE(d.waitFor(first, "done", 120.0)) << slurp(d.log());
+  const auto [n1, bytes1] = tables();
+  EXPECT_GE(n1, 290u);
+  EXPECT_LT(bytes1, std::uintmax_t(1) << 20) << "the first job alone must fit the budget";
+  const std::string second = job("second", 12, 4);
+  ASSERT_TRUE(d.waitFor(second, "done", 120.0)) << slurp(d.log());
+  // The job's state says done before relcamd prunes: wait for the prune's line.
+  const auto t0 = Clock::now();
+  while (slurp(d.log()).find("cache: removed ") == std::string::npos && secondsSince(t0) < 30.0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const auto [n2, bytes2] = tables();
+  EXPECT_LE(bytes2, std::uintmax_t(1) << 20);
+  EXPECT_LT(n2, n1 + 290u);
+  const std::string log = slurp(d.log());
+  EXPECT_NE(log.find("cache: removed "), std::string::npos) << log;
+  EXPECT_NE(log.find(" MB of 1 MB in use"), std::string::npos) << log;
+  const std::string again = job("again", 12, 4);
+  ASSERT_TRUE(d.waitFor(again, "done", 120.0)) << slurp(d.log());
+  const std::string log2 = slurp(d.log());
+  const auto at = log2.find(again + ": done:");
+  ASSERT_NE(at, std::string::npos) << log2;
+  const std::string line = log2.substr(at, log2.find('\n', at) - at);
+  EXPECT_NE(line.find("(0 tables built, 300 from the cache)"), std::string::npos) << line;
+  ::kill(d.pid(), SIGTERM);
+  EXPECT_EQ(d.wait(10.0), std::optional<int>(0));
+}
+
 TEST_F(RelcamdTest, CancelPriorityAndSigtermResume) {
   Relcamd d(dir_);
   // Queued before the daemon runs: the high-priority job goes first.

@@ -572,10 +572,18 @@ render:
   EXPECT_TRUE(first.stitched_now);
   EXPECT_FALSE(first.panorama_from_cache);
   EXPECT_EQ(cacheEntries(), 1u);
-  // Another job (another render) on the same set and stitch: from the cache, the same bytes.
+  // Another job (another render) on the same set and stitch: from the cache, the same bytes,
+  // and the hit marks the entry used (its files' modification time, for relcamd's pruning).
+  const auto long_ago = fs::file_time_type::clock::now() - std::chrono::hours(24);
+  for (const auto& e : fs::directory_iterator(dir / "panoramas")) {
+    fs::last_write_time(e.path(), long_ago);
+  }
   const RunResult second = run(setJob("second", 256, 0.9), "second");
   EXPECT_FALSE(second.stitched_now);
   EXPECT_TRUE(second.panorama_from_cache);
+  for (const auto& e : fs::directory_iterator(dir / "panoramas")) {
+    EXPECT_GT(fs::last_write_time(e.path()), long_ago + std::chrono::hours(23)) << e.path();
+  }
   EXPECT_TRUE(second.toJson()["stitch"]["from_cache"].get<bool>());
   EXPECT_TRUE(slurp(dir / "first/panorama.exr") == slurp(dir / "second/panorama.exr"));
   EXPECT_EQ(nlohmann::json::parse(slurp(dir / "second/stitch-report.json")),

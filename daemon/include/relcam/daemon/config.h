@@ -3,6 +3,7 @@
 // and write, the limits on what a job may ask for, and the render threads. Strict like a job
 // file: unknown keys and bad values are errors with file:line:column.
 
+#include <cstdint>
 #include <filesystem>
 #include <string>
 
@@ -28,6 +29,9 @@ struct DaemonConfig {
   Roots roots;                      ///< resolved at load; roots.output holds job outputs
   JobLimits limits;
   int threads = 0;  ///< rasterizer threads (0: all cores)
+  /// The caches' size (tables and panoramas together) kept after every job, least recently
+  /// used entries removed first (cache.h); 0: unbounded. relcamd.yaml: cache_max_mb.
+  std::uintmax_t cache_max_bytes = std::uintmax_t(10240) << 20;
   ClusterConfig cluster;
   std::string source = "(defaults)";
 
