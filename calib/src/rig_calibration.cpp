@@ -12,6 +12,7 @@
 #include <memory>
 #include <numeric>
 
+#include "median.h"
 #include "relcam/calib/rig_cost.h"
 #include "relcam/calib/rig_model.h"
 
@@ -339,9 +340,7 @@ Residuals residualStats(const CalibrationInput& in, lens::Lens::Model model, con
   if (norms.empty()) return r;
   r.rms_px = std::sqrt(sum2 / static_cast<double>(norms.size()));
   r.max_px = *std::max_element(norms.begin(), norms.end());
-  std::nth_element(norms.begin(), norms.begin() + static_cast<std::ptrdiff_t>(norms.size() / 2),
-                   norms.end());
-  r.median_px = norms[norms.size() / 2];
+  r.median_px = detail::median(norms);
   return r;
 }
 

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "median.h"
+
 namespace relcam::calib::detail {
 
 SiftKeypoints detectSift(cv::Feature2D& sift, const cv::Mat& gray) {
@@ -18,12 +20,8 @@ SiftKeypoints detectSift(cv::Feature2D& sift, const cv::Mat& gray) {
 }
 
 std::vector<double> scaleSigmas(const std::vector<double>& sizes) {
-  std::vector<double> s = sizes;
-  double med = 1;
-  if (!s.empty()) {
-    std::nth_element(s.begin(), s.begin() + static_cast<std::ptrdiff_t>(s.size() / 2), s.end());
-    med = s[s.size() / 2] > 0 ? s[s.size() / 2] : 1.0;
-  }
+  const double m = median(sizes);  // 0 for none
+  const double med = m > 0 ? m : 1.0;
   std::vector<double> out(sizes.size());
   for (std::size_t i = 0; i < sizes.size(); ++i) out[i] = std::max(1.0, sizes[i] / med);
   return out;

@@ -23,6 +23,7 @@
 #include <random>
 #include <set>
 
+#include "median.h"
 #include "relcam/common/sphere.h"
 #include "relcam/rig/capture_plan.h"
 #include "relcam/rig/capture_set.h"
@@ -262,9 +263,8 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
     exposure[i] = rec.exposure.time_us * rec.exposure.gain;
   }
   {
-    std::vector<double> e = exposure;
-    std::nth_element(e.begin(), e.begin() + static_cast<std::ptrdiff_t>(e.size() / 2), e.end());
-    const double ref = e[e.size() / 2] > 0 ? e[e.size() / 2] : 1.0;
+    const double m = detail::median(exposure);
+    const double ref = m > 0 ? m : 1.0;
     for (double& v : exposure) v = v > 0 ? v / ref : 1.0;
   }
   res.timings.load_s = since(t0);
@@ -418,9 +418,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
       if (!p.measured || (p.a != i && p.b != i)) continue;
       d.push_back(rotationAngleDeg(p.r_ab, init[p.b].transpose() * init[p.a]));
     }
-    if (d.empty()) return 0.0;
-    std::nth_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(d.size() / 2), d.end());
-    return d[d.size() / 2];
+    return detail::median(std::move(d));  // 0 for none
   };
   for (std::size_t round = 0; round < n; ++round) {
     std::vector<double> disc(n);
@@ -636,11 +634,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
     }
     return r;
   };
-  auto median = [](std::vector<double> v) {
-    if (v.empty()) return 0.0;
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-    return v[v.size() / 2];
-  };
+  using detail::median;
   if (!obs.empty()) {
     const double wide = std::max(10.0 * opt.huber_px, 10.0);
     if (!solve(wide, false)) return stopError("in the bundle adjustment");
