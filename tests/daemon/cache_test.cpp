@@ -3,7 +3,6 @@
 #include "relcam/daemon/cache.h"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
@@ -11,6 +10,7 @@
 #include <string>
 
 #include "relcam/daemon/config.h"
+#include "support/temp_dir.h"
 
 namespace fs = std::filesystem;
 using namespace relcam::daemon;
@@ -20,12 +20,10 @@ namespace {
 class CacheTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("relcam-cache-test-" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
+    dir_ = relcam::testing_support::testTempDir("relcam-cache-test");
     fs::create_directories(dir_ / "tables");
     fs::create_directories(dir_ / "panoramas");
   }
-  void TearDown() override { fs::remove_all(dir_); }
   /// A file of `bytes` bytes last used `age_s` seconds ago.
   fs::path put(const std::string& rel, std::size_t bytes, int age_s) {
     const fs::path p = dir_ / rel;
