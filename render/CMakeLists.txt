@@ -25,6 +25,7 @@ add_library(relcam_render
   src/image.cpp
   src/camera.cpp
   src/panorama.cpp
+  src/cube_map.cpp
   src/view_map.cpp
   src/cpu_renderer.cpp
   src/shaders.cpp

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -18,6 +19,7 @@
 
 #include "median.h"
 #include "relcam/common/atomic_file.h"
+#include "solver_options.h"
 
 namespace relcam::calib {
 namespace {
@@ -315,17 +317,11 @@ Expected<IntrinsicsCalibration> solve(int width, int height, const BoardSpec& bo
   } else if (!fixed.empty()) {
     problem.SetManifold(lensp.data(), new ceres::SubsetManifold(kL, fixed));
   }
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_SCHUR;
-  so.max_num_iterations = opt.max_iterations;
-  so.num_threads = std::max(1, opt.threads);
-  so.function_tolerance = 1e-12;
-  so.parameter_tolerance = 1e-12;
-  so.gradient_tolerance = 1e-14;
-  auto* ordering = new ceres::ParameterBlockOrdering;
+  auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
   for (auto& p : poses) ordering->AddElementToGroup(p.data(), 0);
   ordering->AddElementToGroup(lensp.data(), 1);
-  so.linear_solver_ordering.reset(ordering);
+  const ceres::Solver::Options so = detail::schurSolverOptions(
+      opt.max_iterations, opt.threads, {1e-12, 1e-12, 1e-14}, std::move(ordering));
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
   if (opt.progress) {

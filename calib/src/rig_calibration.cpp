@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
 #include <memory>
 #include <numeric>
@@ -15,6 +14,7 @@
 #include "median.h"
 #include "relcam/calib/rig_cost.h"
 #include "relcam/calib/rig_model.h"
+#include "solver_options.h"
 
 namespace relcam::calib {
 namespace {
@@ -136,21 +136,12 @@ Built buildProblem(const CalibrationInput& in, const RigCalibrationOptions& opt,
 }
 
 bool solve(Built& b, const RigCalibrationOptions& opt, State& st, std::string& summary) {
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_SCHUR;
-  so.max_num_iterations = opt.max_iterations;
-  so.num_threads = std::max(1, opt.threads);
-  so.function_tolerance = 1e-10;
-  so.parameter_tolerance = 1e-10;
-  so.gradient_tolerance = 1e-12;
-  // RELCAM_CALIB_TRACE=1: Ceres' per-iteration table on stdout.
-  so.minimizer_progress_to_stdout = std::getenv("RELCAM_CALIB_TRACE") != nullptr;
-  if (!so.minimizer_progress_to_stdout) so.logging_type = ceres::SILENT;
   auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
   for (std::size_t t : b.used_tracks) ordering->AddElementToGroup(st.points[t].data(), 0);
   ordering->AddElementToGroup(st.kin.data(), 1);
   ordering->AddElementToGroup(st.lens.data(), 1);
-  so.linear_solver_ordering = ordering;
+  const ceres::Solver::Options so = detail::schurSolverOptions(
+      opt.max_iterations, opt.threads, {1e-10, 1e-10, 1e-12}, std::move(ordering));
   ceres::Solver::Summary sum;
   ceres::Solve(so, b.problem.get(), &sum);
   summary = fmt::format("{} iterations, cost {:.6g} -> {:.6g}, {}", sum.iterations.size(),

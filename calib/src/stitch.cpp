@@ -29,6 +29,7 @@
 #include "relcam/rig/capture_set.h"
 #include "relcam/rig/kinematics.h"
 #include "sift_features.h"
+#include "solver_options.h"
 #include "stitch_internal.h"
 
 namespace relcam::calib {
@@ -576,7 +577,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
                               new RotationPrior{inv_sigma, prior_centre[i]}),
                           new ceres::HuberLoss(3.0), delta[i].data());
     }
-    auto* ordering = new ceres::ParameterBlockOrdering;
+    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
     for (std::size_t t = 0; t < tracks; ++t) {
       if (!track_used[t]) continue;
       if (depth) {
@@ -603,15 +604,9 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
     } else {
       pr.SetParameterBlockConstant(lens_p.data());
     }
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_SCHUR;
-    so.linear_solver_ordering.reset(ordering);
-    so.num_threads = opt.deterministic ? 1 : std::max(1, opt.threads);
-    so.max_num_iterations = opt.max_iterations;
-    so.function_tolerance = 1e-10;
-    so.parameter_tolerance = 1e-12;
-    so.gradient_tolerance = 1e-14;
-    so.logging_type = ceres::SILENT;
+    ceres::Solver::Options so =
+        detail::schurSolverOptions(opt.max_iterations, opt.deterministic ? 1 : opt.threads,
+                                   {1e-10, 1e-12, 1e-14}, std::move(ordering));
     StopCallback stop_cb(opt.should_stop);
     if (opt.should_stop) so.callbacks.push_back(&stop_cb);
     ceres::Solver::Summary summary;

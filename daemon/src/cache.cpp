@@ -1,5 +1,7 @@
 #include "relcam/daemon/cache.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <map>
 #include <system_error>
@@ -46,10 +48,15 @@ void collect(const fs::path& dir, std::string_view kind, std::map<fs::path, Entr
 }  // namespace
 
 CachePruneResult pruneCache(const fs::path& cache_dir, std::uintmax_t max_bytes) {
+  return pruneCache(cache_dir / "tables", cache_dir / "panoramas", max_bytes);
+}
+
+CachePruneResult pruneCache(const fs::path& table_dir, const fs::path& panorama_dir,
+                            std::uintmax_t max_bytes) {
   CachePruneResult r;
   std::map<fs::path, Entry> entries;
-  collect(cache_dir / "tables", "tables", entries);
-  collect(cache_dir / "panoramas", "panoramas", entries);
+  if (!table_dir.empty()) collect(table_dir, "tables", entries);
+  if (!panorama_dir.empty()) collect(panorama_dir, "panoramas", entries);
   std::vector<const Entry*> order;
   for (const auto& [stem, e] : entries) {
     order.push_back(&e);
@@ -74,6 +81,14 @@ CachePruneResult pruneCache(const fs::path& cache_dir, std::uintmax_t max_bytes)
     if (all) ++r.entries_removed;
   }
   return r;
+}
+
+std::string describePrune(const CachePruneResult& r, std::uintmax_t max_bytes) {
+  if (r.entries_removed == 0) return {};
+  return fmt::format(
+      "cache: removed {} least recently used entr{} ({:.1f} MB); {:.1f} MB of {:.0f} MB in use",
+      r.entries_removed, r.entries_removed == 1 ? "y" : "ies", double(r.bytes_removed) / (1 << 20),
+      double(r.bytes_kept) / (1 << 20), double(max_bytes) / (1 << 20));
 }
 
 void touchCacheFile(const fs::path& file) {

@@ -73,7 +73,8 @@ CLI::App* addFiguresCommand(CLI::App& app, FiguresOptions& o) {
       "The paper's figures 4-7 (special relativity against the warp bubble at 0.8c, front and "
       "back; warp at 5c and 10c front; 1c and 1.2c back) and a warp speed-ramp movie, with "
       "index.html and contact_sheet.png, from one panorama.");
-  f->add_option("--panorama", o.panorama, "equirectangular panorama (default: the bundled city)");
+  f->add_option("--panorama", o.panorama,
+                "panorama (equirectangular or a cube map; default: the bundled city)");
   f->add_option("--out", o.out, "output directory (default out)");
   f->add_option("--size", o.width, "frame width in pixels (height = width * 9 / 16)")
       ->check(CLI::Range(64, 7680));

@@ -13,6 +13,7 @@
 
 #include "data_dirs.h"
 #include "relcam/common/atomic_file.h"
+#include "relcam/daemon/cache.h"
 #include "relcam/daemon/config.h"
 #include "relcam/daemon/runner.h"
 #include "relcam/daemon/spool.h"
@@ -30,6 +31,7 @@ struct JobCliOptions {
   std::vector<std::string> roots;
   bool json = false, wait = false, quiet = false;
   double timeout_s = 0.0;
+  long long cache_max_mb = 10240;  ///< relcam run: the cache's budget (0: no limit)
 };
 
 /// The daemon's configuration as the client sees it: --config, $RELCAM_CONFIG, or
@@ -307,6 +309,13 @@ int runForeground(const JobCliOptions& o, std::ostream& out, std::ostream& err) 
     if (!o.quiet) fmt::print(err, "{}relcam run: {}\n", tty ? "\n" : "", m);
   };
   auto r = runJob(*job, ro);
+  // The cache back within its budget, whether the job succeeded or not (relcamd's rule).
+  if (o.cache_max_mb > 0 && !ro.table_cache.empty()) {
+    const std::uintmax_t budget = std::uintmax_t(o.cache_max_mb) << 20;
+    const CachePruneResult pr = pruneCache(ro.table_cache, ro.panorama_cache, budget);
+    for (const std::string& e : pr.errors) ro.log(fmt::format("cache: cannot remove {}", e));
+    if (const std::string line = describePrune(pr, budget); !line.empty()) ro.log(line);
+  }
   if (!r) {
     fmt::print(err, "{}relcam run: {}\n", tty ? "\n" : "", r.error().describe());
     return 1;
@@ -382,6 +391,11 @@ std::function<std::optional<int>()> addJobCommands(CLI::App& app, std::ostream& 
   run->add_option("--cache", o->cache_dir,
                   "aberration table cache, with stitched panoramas in DIR/panoramas (default "
                   "$XDG_CACHE_HOME/relcam/tables and .../panoramas, or under ~/.cache/relcam)");
+  run->add_option("--cache-max-mb", o->cache_max_mb,
+                  "after the job, remove the cache's least recently used tables and panoramas "
+                  "until it holds at most this many MB (0: no limit)")
+      ->check(CLI::Range(0LL, 1LL << 30))
+      ->capture_default_str();
   run->add_flag("--quiet", o->quiet, "no progress lines");
   return [=, &out, &err]() -> std::optional<int> {
     if (submit->parsed()) return runSubmit(*o, out, err);

@@ -56,7 +56,8 @@ namespace {
 void addViewOptions(CLI::App* r, RenderOptions& o) {
   o.metric.add(*r);
   r->add_option("--panorama", o.panorama,
-                "equirectangular image (EXR, HDR, PNG, JPEG; sRGB decoded to linear), or 'grid', "
+                "panorama image (EXR, HDR, PNG, JPEG; sRGB decoded to linear): equirectangular "
+                "2:1, an OpenEXR cube map (N x 6N) or a horizontal cross (4N x 3N); or 'grid', "
                 "'grid:WIDTH' (the latitude-longitude test grid), 'directions' (RGB = source "
                 "direction)")
       ->required();

@@ -187,13 +187,8 @@ void Service::pruneCaches() {
   if (cfg_.cache_max_bytes == 0) return;
   const CachePruneResult r = pruneCache(cfg_.cache_dir, cfg_.cache_max_bytes);
   for (const std::string& e : r.errors) log(4, "", fmt::format("cache: cannot remove {}", e));
-  if (r.entries_removed > 0) {
-    log(6, "",
-        fmt::format("cache: removed {} least recently used entr{} ({:.1f} MB); {:.1f} MB of "
-                    "{:.0f} MB in use",
-                    r.entries_removed, r.entries_removed == 1 ? "y" : "ies",
-                    double(r.bytes_removed) / (1 << 20), double(r.bytes_kept) / (1 << 20),
-                    double(cfg_.cache_max_bytes) / (1 << 20)));
+  if (const std::string line = describePrune(r, cfg_.cache_max_bytes); !line.empty()) {
+    log(6, "", line);
   }
 }
 

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "relcam/render/cube_map.h"
+
 namespace relcam::render {
 
 Rgba sampleEquirect(const Image& img, const Vec3& direction) {
@@ -28,6 +30,15 @@ Expected<std::function<Eigen::Vector3f(const Eigen::Vector3d&)>> panoramaEnviron
     const std::filesystem::path& path) {
   auto img = loadImage(path);
   if (!img) return std::unexpected(img.error());
+  // A cube-map file (cube_map.h) by its shape; anything else is read as equirectangular.
+  const auto layout = panoramaLayoutOf(img->width, img->height);
+  if (layout && *layout != PanoramaLayout::kEquirect) {
+    auto faces = std::make_shared<const CubeFaces>(
+        cubeFromLayout(*img, *layout, cubeLayoutFaceSize(*layout, img->width, img->height)));
+    return [faces](const Eigen::Vector3d& d) -> Eigen::Vector3f {
+      return sampleCube(*faces, d).head<3>();
+    };
+  }
   auto shared = std::make_shared<const Image>(std::move(*img));
   return [shared](const Eigen::Vector3d& d) -> Eigen::Vector3f {
     return sampleEquirect(*shared, d).head<3>();

@@ -20,10 +20,12 @@ static double msSince(Clock::time_point t0) {
 Rgba PanoramaSource::sample(const Vec3& d) const {
   if (exact) return directionColour(d);
   if (is_grid) return gridColour(d, grid);
+  if (faces) return sampleCube(*faces, d);
   return sampleEquirect(equirect, d);
 }
 
 int PanoramaSource::faceSize() const {
+  if (faces) return (*faces)[0].width;
   if (exact || is_grid) return equirect.empty() ? 1024 : cubeFaceSizeFor(equirect.width);
   return cubeFaceSizeFor(equirect.width);
 }
@@ -32,6 +34,10 @@ CubeFaces PanoramaSource::cube(int face_size) const {
   if (exact) return cubeFromFunction(face_size, directionColour);
   if (is_grid) {
     return cubeFromFunction(face_size, [this](const Vec3& d) { return gridColour(d, grid); });
+  }
+  if (faces) {
+    if (face_size == (*faces)[0].width) return *faces;
+    return cubeFromFunction(face_size, [this](const Vec3& d) { return sampleCube(*faces, d); });
   }
   return cubeFromEquirect(equirect, face_size);
 }
@@ -59,12 +65,15 @@ Expected<PanoramaSource> loadPanoramaSource(const std::string& spec) {
   }
   auto img = loadImage(spec);
   if (!img) return std::unexpected(img.error());
-  if (img->width != 2 * img->height) {
-    return fail(ErrorCode::kInvalidArgument,
-                fmt::format("{}: {}x{} is not an equirectangular panorama (width = 2 x height)",
-                            spec, img->width, img->height));
+  auto layout = panoramaLayoutOf(img->width, img->height);
+  if (!layout) return fail(ErrorCode::kInvalidArgument, spec + ": " + layout.error().message);
+  p.layout = *layout;
+  if (p.layout == PanoramaLayout::kEquirect) {
+    p.equirect = std::move(*img);
+  } else {
+    p.faces = std::make_shared<const CubeFaces>(
+        cubeFromLayout(*img, p.layout, cubeLayoutFaceSize(p.layout, img->width, img->height)));
   }
-  p.equirect = std::move(*img);
   return p;
 }
 

@@ -28,6 +28,7 @@
 #include <thread>
 
 #include "bad_jobs.h"
+#include "relcam/common/process.h"
 #include "relcam/daemon/cli.h"
 #include "relcam/daemon/spool.h"
 #include "relcamd_fixture.h"
@@ -370,6 +371,60 @@ TEST_F(RelcamdTest, CachesArePrunedToTheirBudgetLeastRecentlyUsedFirst) {
   EXPECT_NE(line.find("(0 tables built, 300 from the cache)"), std::string::npos) << line;
   ::kill(d.pid(), SIGTERM);
   EXPECT_EQ(d.wait(10.0), std::optional<int>(0));
+}
+
+TEST_F(RelcamdTest, RelcamRunKeepsItsCacheWithinCacheMaxMb) {
+  // relcam run --cache DIR: tables in DIR, panoramas in DIR/panoramas, pruned after the job.
+  const fs::path cache = dir_ / "run-cache";
+  auto run = [&](const std::string& name, double r0, double r1, const std::string& max_mb) {
+    std::string text = smallJob(name, 300);
+    const std::string keys = "[[0, 12], [1, 4]]";
+    text.replace(text.find(keys), keys.size(), fmt::format("[[0, {}], [1, {}]]", r0, r1));
+    const std::string pano = "panorama: panoramas/forest.exr";
+    text.replace(text.find(pano), pano.size(), "panorama: grid:512");
+    auto r = relcam::runProgramCapture(
+        {std::string(RELCAM_BINARY_DIR) + "/relcam", "run", writeJob(name, text).string(), "--out",
+         (dir_ / "out" / name).string(), "--cache", cache.string(), "--cache-max-mb", max_mb});
+    EXPECT_TRUE(r);
+    if (r) {
+      EXPECT_EQ(r->status, 0) << r->err;
+    }
+    return r ? r->err : std::string();
+  };
+  auto tables = [&] {
+    std::uintmax_t bytes = 0;
+    std::size_t n = 0;
+    for (const auto& e : fs::directory_iterator(cache)) {
+      if (e.path().extension() != ".lut") continue;
+      bytes += e.file_size();
+      ++n;
+    }
+    return std::pair{n, bytes};
+  };
+  const std::string first = run("first", 30, 20, "1");
+  const auto [n1, bytes1] = tables();
+  EXPECT_GE(n1, 290u);
+  EXPECT_LT(bytes1, std::uintmax_t(1) << 20) << "the first job alone must fit the budget";
+  EXPECT_EQ(first.find("cache: removed "), std::string::npos) << first;
+  const std::string second = run("second", 12, 4, "1");
+  const auto [n2, bytes2] = tables();
+  EXPECT_LE(bytes2, std::uintmax_t(1) << 20);
+  EXPECT_LT(n2, n1 + 290u);
+  EXPECT_NE(second.find("relcam run: cache: removed "), std::string::npos) << second;
+  EXPECT_NE(second.find(" MB of 1 MB in use"), std::string::npos) << second;
+  // The second job's tables were used last: they stayed, and a re-run builds none.
+  const std::string again = run("again", 12, 4, "1");
+  EXPECT_NE(again.find("0 built, 300 cached"), std::string::npos) << again;
+  // 0: no limit, nothing removed.
+  const std::string unbounded = run("unbounded", 40, 30, "0");
+  EXPECT_EQ(unbounded.find("cache: removed "), std::string::npos) << unbounded;
+  EXPECT_GE(tables().first, n2 + 290u);
+  // A negative budget is refused by the option's check.
+  auto bad = relcam::runProgramCapture({std::string(RELCAM_BINARY_DIR) + "/relcam", "run",
+                                        (dir_ / "first.yaml").string(), "--cache-max-mb=-1"});
+  ASSERT_TRUE(bad);
+  EXPECT_NE(bad->status, 0);
+  EXPECT_NE(bad->err.find("--cache-max-mb"), std::string::npos) << bad->err;
 }
 
 TEST_F(RelcamdTest, CancelPriorityAndSigtermResume) {

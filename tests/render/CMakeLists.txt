@@ -28,3 +28,7 @@ relcam_add_test(relcam_visibility_test LABELS unit
 # frames through EGL and OSMesa.
 relcam_add_test(relcam_gl_egl_test LABELS integration
   SOURCES gl_egl_test.cpp LIBS relcam::render)
+
+# Cube-map panorama files: OpenEXR's layout and the horizontal cross, loaded and rendered.
+relcam_add_test(relcam_cube_map_test LABELS unit
+  SOURCES cube_map_test.cpp LIBS relcam::render)

@@ -25,6 +25,16 @@ struct CachePruneResult {
 [[nodiscard]] CachePruneResult pruneCache(const std::filesystem::path& cache_dir,
                                           std::uintmax_t max_bytes);
 
+/// The same over a cache laid out otherwise: its tables in `table_dir`, its panoramas in
+/// `panorama_dir` (`relcam run --cache DIR`: DIR and DIR/panoramas). Either may be empty (none).
+[[nodiscard]] CachePruneResult pruneCache(const std::filesystem::path& table_dir,
+                                          const std::filesystem::path& panorama_dir,
+                                          std::uintmax_t max_bytes);
+
+/// The line a prune that removed something logs, e.g. "cache: removed 159 least recently used
+/// entries (0.4 MB); 1.0 MB of 1 MB in use"; empty when it removed nothing.
+[[nodiscard]] std::string describePrune(const CachePruneResult& r, std::uintmax_t max_bytes);
+
 /// Marks a cache file used now (its modification time); errors are ignored (a read-only cache
 /// still serves, it only ages).
 void touchCacheFile(const std::filesystem::path& file);

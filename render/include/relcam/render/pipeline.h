@@ -11,6 +11,7 @@
 #include "relcam/physics/lut.h"
 #include "relcam/render/camera.h"
 #include "relcam/render/cpu_renderer.h"
+#include "relcam/render/cube_map.h"
 #include "relcam/render/gl_backend.h"
 #include "relcam/render/image.h"
 #include "relcam/render/panorama.h"
@@ -18,17 +19,22 @@
 
 namespace relcam::render {
 
-/// A panorama source: an image file, or "grid" / "grid:WIDTH" (the test grid) or
-/// "directions" (RGB = direction; exact, for geometry checks).
+/// A panorama source: an image file (equirectangular, or a cube map in one of cube_map.h's
+/// layouts), or "grid" / "grid:WIDTH" (the test grid) or "directions" (RGB = direction; exact,
+/// for geometry checks).
 struct PanoramaSource {
   std::string spec;
-  Image equirect;      ///< empty for "directions"
+  Image equirect;      ///< empty for "directions" and cube maps
   bool exact = false;  ///< procedural content evaluated per direction
   GridSpec grid;
   bool is_grid = false;
+  PanoramaLayout layout = PanoramaLayout::kEquirect;  ///< the file's layout
+  /// A cube-map file's faces (the renderer's orientation, the file's face size); null otherwise.
+  std::shared_ptr<const CubeFaces> faces;
   [[nodiscard]] Rgba sample(const Vec3& d) const;
   [[nodiscard]] CubeFaces cube(int face_size) const;
-  /// Face size for the GL backend: width/4 of the equirect (1024 for exact content).
+  /// Face size for the GL backend: width/4 of the equirect, a cube map's own (1024 for exact
+  /// content).
   [[nodiscard]] int faceSize() const;
 };
 [[nodiscard]] Expected<PanoramaSource> loadPanoramaSource(const std::string& spec);
