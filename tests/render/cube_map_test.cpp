@@ -98,7 +98,8 @@ TEST(CubeMap, HorizontalCrossIsTheUnfoldedCubeSeenFromInside) {
   EXPECT_LT(yawPitchFromDirection(l).yaw, 0.0);
   EXPECT_GT(yawPitchFromDirection(r).yaw, 0.0);
   EXPECT_GT(yawPitchFromDirection(u).pitch, 0.0);
-  // Neighbouring pixels across every edge the cross joins are one pixel's angle apart.
+  // Neighbouring pixels across each of the cube's 12 edges (5 joined in the image, 7 wrapping
+  // round) are about one pixel's angle apart.
   const double pixel = M_PI / 2 / n;
   auto near = [&](int x0, int y0, int x1, int y1) {
     const Vec3 a = *cubeLayoutDirection(PanoramaLayout::kHorizontalCross, n, x0, y0);
@@ -106,15 +107,18 @@ TEST(CubeMap, HorizontalCrossIsTheUnfoldedCubeSeenFromInside) {
     EXPECT_LT(angleBetween(a, b), 1.2 * pixel) << x0 << "," << y0 << " / " << x1 << "," << y1;
   };
   for (int k = 0; k < n; ++k) {
-    near(n - 1, n + k, n, n + k);          // left | front
-    near(2 * n - 1, n + k, 2 * n, n + k);  // front | right
-    near(3 * n - 1, n + k, 3 * n, n + k);  // right | back
-    near(4 * n - 1, n + k, 0, n + k);      // back | left (wrapping round)
-    near(n + k, n - 1, n + k, n);          // zenith / front
-    near(n + k, 2 * n - 1, n + k, 2 * n);  // front / nadir
-    near(n, k, k, n);                      // zenith's left edge / left's top edge
-    near(2 * n - 1, k, 3 * n - 1 - k, n);  // zenith's right edge / right's top edge
-    near(n + k, 0, 4 * n - 1 - k, n);      // zenith's top edge / back's top edge
+    near(n - 1, n + k, n, n + k);                      // left | front
+    near(2 * n - 1, n + k, 2 * n, n + k);              // front | right
+    near(3 * n - 1, n + k, 3 * n, n + k);              // right | back
+    near(4 * n - 1, n + k, 0, n + k);                  // back | left (wrapping round)
+    near(n + k, n - 1, n + k, n);                      // zenith / front
+    near(n + k, 2 * n - 1, n + k, 2 * n);              // front / nadir
+    near(n, k, k, n);                                  // zenith's left edge / left's top edge
+    near(2 * n - 1, k, 3 * n - 1 - k, n);              // zenith's right edge / right's top edge
+    near(n + k, 0, 4 * n - 1 - k, n);                  // zenith's top edge / back's top edge
+    near(n, 2 * n + k, n - 1 - k, 2 * n - 1);          // nadir's left edge / left's bottom
+    near(2 * n - 1, 2 * n + k, 2 * n + k, 2 * n - 1);  // nadir's right edge / right's bottom
+    near(n + k, 3 * n - 1, 4 * n - 1 - k, 2 * n - 1);  // nadir's bottom edge / back's bottom
   }
 }
 
