@@ -90,8 +90,9 @@ const CrossFace& crossFaceOf(const Vec3& d) {
 /// Bilinear sample of the n x n block at (x0, y0) of `img` at (x, y) (centres at integers),
 /// clamped to the block.
 Rgba sampleBlock(const Image& img, int x0, int y0, int n, double x, double y) {
-  x = std::clamp(x, 0.0, double(n - 1));
-  y = std::clamp(y, 0.0, double(n - 1));
+  // A degenerate direction (zero or not finite) samples the block's corner, never UB.
+  x = std::isfinite(x) ? std::clamp(x, 0.0, double(n - 1)) : 0.0;
+  y = std::isfinite(y) ? std::clamp(y, 0.0, double(n - 1)) : 0.0;
   const int i0 = std::min(int(x), n - 1), j0 = std::min(int(y), n - 1);
   const int i1 = std::min(i0 + 1, n - 1), j1 = std::min(j0 + 1, n - 1);
   const float wx = float(x - i0), wy = float(y - j0);

@@ -236,6 +236,11 @@ TEST_F(CubeMapFiles, LoadedByShapeAndRefusedWithTheirName) {
     ASSERT_TRUE(env);
     EXPECT_LT(((*env)(Vec3::UnitX()) - smooth(Vec3::UnitX()).head<3>()).norm(), 1e-2);
   }
+  // A degenerate direction gets a finite colour (no undefined conversion of a NaN).
+  const Image img = cubeLayoutFromFunction(PanoramaLayout::kHorizontalCross, 4, smooth);
+  for (const Vec3& d : {Vec3::Zero().eval(), Vec3(std::nan(""), 0, 1)}) {
+    EXPECT_TRUE(sampleCubeLayout(img, PanoramaLayout::kHorizontalCross, d).allFinite());
+  }
   auto b = loadPanoramaSource(bad.string());
   ASSERT_FALSE(b);
   EXPECT_NE(b.error().message.find("bad.exr: 300x200 is not a panorama layout"), std::string::npos)
