@@ -166,6 +166,10 @@ CubeFaces cubeFromLayout(const Image& image, PanoramaLayout layout, int face_siz
                           [&](const Vec3& d) { return sampleCubeLayout(image, layout, d); });
 }
 
+CubeFaces cubeFromLayout(const Image& image, PanoramaLayout layout) {
+  return cubeFromLayout(image, layout, cubeLayoutFaceSize(layout, image.width, image.height));
+}
+
 Image cubeLayoutFromFunction(PanoramaLayout layout, int n,
                              const std::function<Rgba(const Vec3&)>& fn) {
   Image img = layout == PanoramaLayout::kExrCube ? Image(n, 6 * n) : Image(4 * n, 3 * n);

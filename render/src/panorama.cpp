@@ -33,8 +33,7 @@ Expected<std::function<Eigen::Vector3f(const Eigen::Vector3d&)>> panoramaEnviron
   // A cube-map file (cube_map.h) by its shape; anything else is read as equirectangular.
   const auto layout = panoramaLayoutOf(img->width, img->height);
   if (layout && *layout != PanoramaLayout::kEquirect) {
-    auto faces = std::make_shared<const CubeFaces>(
-        cubeFromLayout(*img, *layout, cubeLayoutFaceSize(*layout, img->width, img->height)));
+    auto faces = std::make_shared<const CubeFaces>(cubeFromLayout(*img, *layout));
     return [faces](const Eigen::Vector3d& d) -> Eigen::Vector3f {
       return sampleCube(*faces, d).head<3>();
     };

@@ -71,8 +71,7 @@ Expected<PanoramaSource> loadPanoramaSource(const std::string& spec) {
   if (p.layout == PanoramaLayout::kEquirect) {
     p.equirect = std::move(*img);
   } else {
-    p.faces = std::make_shared<const CubeFaces>(
-        cubeFromLayout(*img, p.layout, cubeLayoutFaceSize(p.layout, img->width, img->height)));
+    p.faces = std::make_shared<const CubeFaces>(cubeFromLayout(*img, p.layout));
   }
   return p;
 }

@@ -142,6 +142,30 @@ outputs: {{png: true, exr: true, movie: {}}}
                      name, priority, frames, movie ? "true" : "false");
 }
 
+/// smallJob's 300-frame radius ramp from r0 to r1: 300 tables of its own.
+std::string rampJob(const std::string& name, double r0, double r1) {
+  std::string text = smallJob(name, 300);
+  const std::string keys = "[[0, 12], [1, 4]]";
+  text.replace(text.find(keys), keys.size(), fmt::format("[[0, {}], [1, {}]]", r0, r1));
+  return text;
+}
+
+/// The aberration tables in a cache directory: their count and bytes (a table being pruned just
+/// now is not counted).
+std::pair<std::size_t, std::uintmax_t> cachedTables(const fs::path& dir) {
+  std::uintmax_t bytes = 0;
+  std::size_t n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.path().extension() != ".lut") continue;
+    std::error_code ec;
+    const std::uintmax_t size = e.file_size(ec);
+    if (ec) continue;
+    bytes += size;
+    ++n;
+  }
+  return {n, bytes};
+}
+
 TEST_F(RelcamdTest, NotifyProtocolReadyStatusWatchdogStopping) {
   Relcamd d(dir_);
   NotifySocket sock(dir_ / "notify.sock");
@@ -326,24 +350,9 @@ TEST_F(RelcamdTest, CachesArePrunedToTheirBudgetLeastRecentlyUsedFirst) {
   std::ofstream(d.config(), std::ios::app) << "cache_max_mb: 1\n";
   d.start();
   auto job = [&](const std::string& name, double r0, double r1) {
-    std::string text = smallJob(name, 300);
-    const std::string keys = "[[0, 12], [1, 4]]";
-    text.replace(text.find(keys), keys.size(), fmt::format("[[0, {}], [1, {}]]", r0, r1));
-    return d.submit(writeJob(name, text));
+    return d.submit(writeJob(name, rampJob(name, r0, r1)));
   };
-  auto tables = [&] {
-    std::uintmax_t bytes = 0;
-    std::size_t n = 0;
-    for (const auto& e : fs::directory_iterator(d.state() / "cache/tables")) {
-      if (e.path().extension() != ".lut") continue;
-      std::error_code ec;  // a table being pruned just now is not counted
-      const std::uintmax_t size = e.file_size(ec);
-      if (ec) continue;
-      bytes += size;
-      ++n;
-    }
-    return std::pair{n, bytes};
-  };
+  auto tables = [&] { return cachedTables(d.state() / "cache/tables"); };
   const std::string first = job("first", 30, 20);
   ASSERT_TRUE(d.waitFor(first, "done", 120.0)) << slurp(d.log());
   const auto [n1, bytes1] = tables();
@@ -377,9 +386,7 @@ TEST_F(RelcamdTest, RelcamRunKeepsItsCacheWithinCacheMaxMb) {
   // relcam run --cache DIR: tables in DIR, panoramas in DIR/panoramas, pruned after the job.
   const fs::path cache = dir_ / "run-cache";
   auto run = [&](const std::string& name, double r0, double r1, const std::string& max_mb) {
-    std::string text = smallJob(name, 300);
-    const std::string keys = "[[0, 12], [1, 4]]";
-    text.replace(text.find(keys), keys.size(), fmt::format("[[0, {}], [1, {}]]", r0, r1));
+    std::string text = rampJob(name, r0, r1);
     const std::string pano = "panorama: panoramas/forest.exr";
     text.replace(text.find(pano), pano.size(), "panorama: grid:512");
     auto r = relcam::runProgramCapture(
@@ -391,16 +398,7 @@ TEST_F(RelcamdTest, RelcamRunKeepsItsCacheWithinCacheMaxMb) {
     }
     return r ? r->err : std::string();
   };
-  auto tables = [&] {
-    std::uintmax_t bytes = 0;
-    std::size_t n = 0;
-    for (const auto& e : fs::directory_iterator(cache)) {
-      if (e.path().extension() != ".lut") continue;
-      bytes += e.file_size();
-      ++n;
-    }
-    return std::pair{n, bytes};
-  };
+  auto tables = [&] { return cachedTables(cache); };
   const std::string first = run("first", 30, 20, "1");
   const auto [n1, bytes1] = tables();
   EXPECT_GE(n1, 290u);

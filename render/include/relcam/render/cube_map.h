@@ -50,6 +50,8 @@ enum class PanoramaLayout {
 
 /// The renderer's faces, `face_size` a side, sampled from a cube-map file's image.
 [[nodiscard]] CubeFaces cubeFromLayout(const Image& image, PanoramaLayout layout, int face_size);
+/// The same at the file's own face size.
+[[nodiscard]] CubeFaces cubeFromLayout(const Image& image, PanoramaLayout layout);
 
 /// A cube-map file's image, N = `face_size`, whose pixels take `fn` of their direction (cells
 /// outside the cross: transparent black).
