@@ -41,6 +41,18 @@ mount:
       max_accel: 720
       park: -90             # camera pointing down
       home: 0
+    dolly:                  # optional: a rail that carries the whole head (jobs' capture.stops_mm)
+      channel: 2
+      pulse_at_zero_us: 1500
+      us_per_unit: 1.0      # a linear servo: 1000..2000 us over -500..500 mm
+      min: -500
+      max: 500
+      min_pulse_us: 990
+      max_pulse_us: 2010
+      max_speed: 100        # mm/s
+      max_accel: 200        # mm/s^2
+      park: 0
+      home: 0
 
 camera:
   driver: sim               # sim | v4l2
@@ -68,6 +80,7 @@ camera:
         camera_mount_deg: [0.3, -0.2, 0.5]
         pan_servo: {offset_deg: 0.15, scale: 1.002, quadratic_per_deg: 0}
         tilt_servo: {offset_deg: -0.1, scale: 0.998, quadratic_per_deg: 0}
+      dolly_direction: [1, 0, 0]  # the rail in the world frame: forward, along yaw 0
       near: room                # room | none
       samples_per_axis: 2       # antialiasing: 2 x 2 per pixel
       vignetting: {cos_power: 4, poly: [0, 0, 0]}

@@ -348,6 +348,7 @@ struct StitchCli {
   std::string dir, calibration, out, report, pto;
   StitchOptions options;
   bool no_exposure = false, no_vignetting = false, strict = false;
+  std::optional<std::size_t> stop;
 };
 
 void addStitch(CLI::App* app, StitchCli& o) {
@@ -381,6 +382,9 @@ void addStitch(CLI::App* app, StitchCli& o) {
   app->add_flag("--no-exposure", o.no_exposure, "no per-shot gain compensation");
   app->add_flag("--no-vignetting", o.no_vignetting, "no vignetting compensation");
   app->add_option("--threads", o.options.threads, "threads")->capture_default_str();
+  app->add_option("--stop", o.stop,
+                  "dolly stop to stitch, for a capture set shot at several stops along the "
+                  "rail (capture.json's 'stop'; each stop is its own panorama)");
   app->add_flag("--strict", o.strict,
                 "exit 3 when the stitch found something wrong (the outputs are still written)");
 }
@@ -393,6 +397,7 @@ int runStitch(StitchCli& c, std::ostream& out, std::ostream& err) {
   }
   c.options.exposure = !c.no_exposure;
   c.options.vignetting = !c.no_vignetting;
+  c.options.stop = c.stop;
   c.options.progress = [&err](const std::string& m) { err << m << "\n"; };
   auto r = stitchCapture(c.dir, *cal, c.options);
   if (!r) {

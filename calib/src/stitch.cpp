@@ -221,14 +221,28 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
   auto t0 = SteadyClock::now();
   auto set = rig::readCaptureSet(dir, true);
   if (!set) return std::unexpected(set.error());
-  if (set->shots.empty()) {
-    return fail(ErrorCode::kInvalidArgument, fmt::format("{}: no shots to stitch", dir.string()));
+  // One stop's shots: the panorama of one place on the path.
+  std::set<std::size_t> stops;
+  for (const auto& s : set->shots) stops.insert(s.stop);
+  if (opt.stop) {
+    std::erase_if(set->shots, [&](const rig::ShotRecord& s) { return s.stop != *opt.stop; });
+  } else if (stops.size() > 1) {
+    return fail(ErrorCode::kInvalidArgument,
+                fmt::format("{}: the shots are from {} dolly stops: stitch one stop at a time "
+                            "(each is its own panorama)",
+                            dir.string(), stops.size()));
   }
-  // The plan's shots that the set lacks (a capture stopped early, a shot deleted).
+  if (set->shots.empty()) {
+    return fail(ErrorCode::kInvalidArgument,
+                opt.stop ? fmt::format("{}: no shots of stop {} to stitch", dir.string(), *opt.stop)
+                         : fmt::format("{}: no shots to stitch", dir.string()));
+  }
+  // The plan's shots (of this stop) that the set lacks (a capture stopped early, a shot deleted).
   if (auto plan = rig::CapturePlan::fromJson(set->plan); plan) {
     std::set<std::size_t> have;
     for (const auto& s : set->shots) have.insert(s.index);
     for (const auto& p : plan->shots()) {
+      if (opt.stop && p.stop != *opt.stop) continue;
       if (!have.count(p.index)) res.missing_plan_shots.push_back(p.index);
     }
   }

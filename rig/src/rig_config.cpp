@@ -204,6 +204,14 @@ Expected<SceneOptions> parseScene(const Node& n, const SimCameraOptions& cam,
     RELCAM_TRY(k, parseKinematics(*kn));
     o.kinematics = k;
   }
+  if (const Node* dn = m.optional("dolly_direction")) {
+    RELCAM_TRY(d, triple(*dn));
+    const Eigen::Vector3d v(d[0], d[1], d[2]);
+    if (!(v.allFinite() && v.norm() > 1e-9)) {
+      return std::unexpected(dn->error("dolly_direction: a non-zero [x, y, z] (world frame)"));
+    }
+    o.dolly_direction = v.normalized();
+  }
   RELCAM_TRY(near, m.optional<std::string>("near", "room"));
   if (near == "room") {
     o.near = NearGeometry::defaultRoom();

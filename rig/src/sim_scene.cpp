@@ -403,6 +403,7 @@ nlohmann::json SceneOptions::toJson() const {
           {"height", height},
           {"lens", rig::toJson(lens)},
           {"kinematics", rig::toJson(kinematics)},
+          {"dolly_direction", {dolly_direction.x(), dolly_direction.y(), dolly_direction.z()}},
           {"near", near.toJson()},
           {"samples_per_axis", samples_per_axis},
           {"vignetting",
@@ -439,7 +440,9 @@ void SimScene::buildRayTable() {
 }
 
 CameraPose SimScene::pose(const MountPose& axes) const {
-  return cameraPose(options_.kinematics, axes.pan_deg, axes.tilt_deg);
+  CameraPose p = cameraPose(options_.kinematics, axes.pan_deg, axes.tilt_deg);
+  if (axes.dolly_mm) p.centre_mm += *axes.dolly_mm * options_.dolly_direction;
+  return p;
 }
 
 std::optional<Eigen::Vector2d> SimScene::projectWorld(const MountPose& axes,
@@ -494,6 +497,10 @@ LinearImage SimScene::renderLinear(const MountPose& axes, const Exposure& exposu
   std::uint64_t key = splitmix(o.noise_seed);
   key = splitmix(key ^ std::bit_cast<std::uint64_t>(axes.pan_deg));
   key = splitmix(key ^ std::bit_cast<std::uint64_t>(axes.tilt_deg));
+  // A head at dolly 0 (or without a dolly) draws the noise it drew before the rail existed.
+  if (axes.dolly_mm && *axes.dolly_mm != 0.0) {
+    key = splitmix(key ^ std::bit_cast<std::uint64_t>(*axes.dolly_mm));
+  }
   key = splitmix(key ^ std::bit_cast<std::uint64_t>(exposure.time_us * exposure.gain));
 
   const std::size_t stride = static_cast<std::size_t>(w) + 1;

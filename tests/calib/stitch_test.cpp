@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <fstream>
 #include <numeric>
+#include <set>
 #include <sstream>
 
 #include "relcam/calib/calibration_file.h"
@@ -179,6 +180,50 @@ TEST(Stitch, HuginLensFitsTheCalibratedLens) {
 
 // One capture with three faults: a missing shot, a textureless sky (the zenith shot sees only
 // sky), a shot recorded 4 deg off in pan.
+// A capture set shot at several dolly stops holds one panorama per stop: the stitch takes one
+// stop's shots (StitchOptions::stop) and refuses to mix stops. The clean capture's upper shots
+// are relabelled stop 1 here, so stop 0 is its lower shots.
+TEST(Stitch, OneDollyStopAtATime) {
+  const Capture& c = cleanCapture();
+  const fs::path dir = testing_support::testTempDir("relcam-stitch-stops");
+  fs::copy(c.dir, dir, fs::copy_options::recursive);
+  nlohmann::json j = nlohmann::json::parse(std::ifstream(dir / "capture.json"));
+  std::set<std::size_t> stop0;
+  for (auto& shot : j["shots"]) {
+    const bool upper = shot["commanded"]["tilt_deg"].get<double>() > 0;
+    shot["stop"] = upper ? 1 : 0;
+    if (!upper) stop0.insert(shot["index"].get<std::size_t>());
+  }
+  ASSERT_GT(stop0.size(), 5u);
+  ASSERT_LT(stop0.size(), j["shots"].size());
+  std::ofstream(dir / "capture.json") << j.dump(1);
+
+  StitchOptions o = quiet(256);
+  auto mixed = stitchCapture(dir, c.calibration, o);
+  ASSERT_FALSE(mixed);
+  EXPECT_NE(
+      mixed.error().message.find("the shots are from 2 dolly stops: stitch one stop at a time"),
+      std::string::npos)
+      << mixed.error().message;
+  o.stop = 7;
+  auto none = stitchCapture(dir, c.calibration, o);
+  ASSERT_FALSE(none);
+  EXPECT_NE(none.error().message.find("no shots of stop 7 to stitch"), std::string::npos);
+  o.stop = 0;
+  o.blend = false;
+  auto r = stitchCapture(dir, c.calibration, o);
+  ASSERT_TRUE(r) << r.error().describe();
+  ASSERT_EQ(r->shots.size(), stop0.size());
+  for (const StitchShot& s : r->shots) {
+    EXPECT_TRUE(stop0.count(s.index)) << s.index;
+    // Its truth: the shots are stored in index order, as c.truth is.
+    const auto k =
+        std::size_t(std::find(c.index.begin(), c.index.end(), s.index) - c.index.begin());
+    ASSERT_LT(k, c.truth.size());
+    EXPECT_LT(rotationAngleDeg(s.rotation, c.truth[k]), 0.03) << s.index;
+  }
+}
+
 TEST(Stitch, DegenerateInputsAreDiagnosed) {
   CaptureSpec spec;
   spec.name = "bad";

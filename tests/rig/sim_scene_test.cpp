@@ -110,6 +110,40 @@ TEST(SimScene, OpticalCentreOffsetShowsThePredictedParallax) {
   }
 }
 
+// The dolly carries the head along dolly_direction: the spot 500 mm ahead moves in the image
+// as a point seen from the shifted centre does, and the far environment stays where it was.
+TEST(SimScene, TheDollyMovesTheOpticalCentreAlongTheRail) {
+  const Vector3d spot(500, 0, 0);
+  SceneOptions o = spotScene(0.0);
+  o.dolly_direction = Vector3d(0, 1, 0);  // sideways: the spot moves across the image
+  const SimScene scene(o, constantEnv(0));
+  EXPECT_TRUE(scene.pose({0, 0, 50.0}).centre_mm.isApprox(Vector3d(0, 50, 0)));
+  EXPECT_TRUE(scene.pose({0, 0, {}}).centre_mm.isZero());
+  const auto& l = scene.options().lens;
+  const Vector2d at0 = moments(scene.renderLinear({0, 0, 0.0}, Exposure{}, false)).centroid;
+  const Vector2d at50 = moments(scene.renderLinear({0, 0, 50.0}, Exposure{}, false)).centroid;
+  const Vector2d want50 = *l.project(spot - Vector3d(0, 50, 0));
+  EXPECT_LT((at50 - want50).norm(), 0.05) << at50.transpose() << " against " << want50.transpose();
+  // 50 mm across 500 mm at f = 554 px: about 55 px, to the right (y is left).
+  EXPECT_GT(at50.x() - at0.x(), 50.0);
+  EXPECT_NEAR(at50.y(), at0.y(), 0.05);
+  // Far away nothing moves: an environment of one bright direction, seen from both stops.
+  const Vector3d star = directionFromYawPitch(degToRad(10.0), degToRad(5.0));
+  SceneOptions far = o;
+  far.near = {};
+  const SimScene sky(far, [&](const Vector3d& d) {
+    return Eigen::Vector3f::Constant(d.dot(star) > std::cos(degToRad(0.5)) ? 1.0f : 0.0f);
+  });
+  const Vector2d s0 = moments(sky.renderLinear({0, 0, 0.0}, Exposure{}, false)).centroid;
+  const Vector2d s50 = moments(sky.renderLinear({0, 0, 50.0}, Exposure{}, false)).centroid;
+  EXPECT_LT((s0 - s50).norm(), 1e-9);
+  // The noise of a shot at dolly 0 is the noise of a head without a dolly.
+  far.read_noise = 0.01;
+  const SimScene noisy(far, constantEnv(0.5f));
+  EXPECT_EQ(noisy.render({5, 0, 0.0}, {}).data, noisy.render({5, 0, {}}, {}).data);
+  EXPECT_NE(noisy.render({5, 0, 0.0}, {}).data, noisy.render({5, 0, 50.0}, {}).data);
+}
+
 TEST(SimScene, RenderingIsDeterministic) {
   SceneOptions o;
   o.width = 320;

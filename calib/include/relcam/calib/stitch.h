@@ -40,6 +40,7 @@
 #include <filesystem>
 #include <functional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -85,6 +86,9 @@ struct StitchOptions {
   /// multithreaded Schur elimination sums in scheduling order). The other threaded stages are
   /// deterministic anyway.
   bool deterministic = true;
+  /// A capture set with dolly stops holds one panorama per stop: the stop to stitch (the
+  /// shots' `stop` in capture.json). nullopt: every shot, which must then share one stop.
+  std::optional<std::size_t> stop;
   std::function<void(const std::string&)> progress;
   /// Polled between the stages and the bundle adjustment's iterations: true ends the stitch
   /// with ECANCELED ("stitch stopped ..."), so SIGTERM need not wait for a whole stitch.

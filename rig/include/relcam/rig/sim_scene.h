@@ -16,7 +16,8 @@
 // pose + blur/2, each sample at its own time.
 //
 // Determinism: the image is a pure function of the options, the environment and the axis
-// angles. Noise is drawn from a counter-based hash of (noise seed, axis angles, pixel), so it
+// angles. Noise is drawn from a counter-based hash of (noise seed, axis angles, dolly position,
+// pixel), so it
 // does not depend on the thread count or on the order shots are taken.
 //
 // Units: millimetres in the world frame of common/sphere.h (x forward, y left, z up), origin at
@@ -121,6 +122,9 @@ struct SceneOptions {
   int height = 480;
   lens::Lens lens = lens::Lens::pinhole(640, 480, 60.0 * 3.14159265358979323846 / 180.0);
   Kinematics kinematics;
+  /// The dolly rail in the world frame (unit): a dolly position of d mm moves the whole head,
+  /// and so the optical centre, by d * dolly_direction. Along world x (forward) by default.
+  Eigen::Vector3d dolly_direction = Eigen::Vector3d::UnitX();
   NearGeometry near;
   int samples_per_axis = 2;  ///< antialiasing: n x n per pixel
   double vignetting_cos_power = 4.0;
@@ -154,7 +158,7 @@ class SimScene {
   SimScene(SceneOptions options, Environment far);
 
   [[nodiscard]] const SceneOptions& options() const { return options_; }
-  /// The camera's true pose for the head's true axis angles.
+  /// The camera's true pose for the head's true axis angles (and dolly position).
   [[nodiscard]] CameraPose pose(const MountPose& axes) const;
   /// Where a world point (mm) appears in the image, by the true pose and lens.
   [[nodiscard]] std::optional<Eigen::Vector2d> projectWorld(const MountPose& axes,
