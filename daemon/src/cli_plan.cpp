@@ -87,6 +87,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   };
   Expected<std::vector<render::FrameRenderer::Frame>> frames =
       std::vector<render::FrameRenderer::Frame>{};
+  std::vector<double> stops_mm;  // the job's dolly stops: the plan is shot at each
   if (!o.job.empty()) {
     // The job's own frames, with its keyframes; its paths confined as `relcam run` does.
     daemon::Roots roots;
@@ -96,6 +97,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     if (!resolved) return usage(resolved.error());
     auto job = daemon::loadJob(o.job, *resolved, daemon::JobLimits{});
     if (!job) return usage(job.error());
+    if (job->capture) stops_mm = job->capture->stops_mm;
     for (int k = 0; k < job->frames; ++k) {
       auto f = job->frameAt(k);
       if (!f) return usage(f.error());
@@ -139,6 +141,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   rq.hfov_deg = o.lens_hfov_deg;
   rq.vfov_deg = o.lens_vfov_deg;
   rq.overlap = o.overlap;
+  rq.dolly_stops_mm = stops_mm;
   auto full = rig::CapturePlan::make(rq);
   if (!full) return usage(full.error());
   rq.mask = vis->mask;
@@ -166,6 +169,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     nlohmann::json j = vis->summaryJson();
     j["shots"] = n;
     j["full_sphere_shots"] = nf;
+    j["dolly_stops"] = std::max<std::size_t>(1, stops_mm.size());
     j["saving"] = saving;
     j["capture_s"] = t_plan;
     j["full_sphere_capture_s"] = t_full;
@@ -185,8 +189,9 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
              vis->escaped, vis->ms);
   fmt::print(out, "coverage:  {:.1f}% of the sphere{}\n", 100.0 * vis->coverage,
              vis->full_sphere ? " (rays wind around the hole: every direction is seen)" : "");
-  fmt::print(out, "shots:     {} of {} for the full sphere (saves {}, {:.0f}%)\n", n, nf, nf - n,
-             100.0 * saving);
+  fmt::print(out, "shots:     {} of {} for the full sphere (saves {}, {:.0f}%){}\n", n, nf, nf - n,
+             100.0 * saving,
+             stops_mm.size() > 1 ? fmt::format(" over {} dolly stops", stops_mm.size()) : "");
   fmt::print(out,
              "capture:   {:.1f} s (full sphere {:.1f} s; model {}: pan {} deg/s, tilt {} deg/s, "
              "settle {} s, {} s a shot)\n",

@@ -288,8 +288,9 @@ Expected<void> parseRender(const Node& n, Job& job, const JobLimits& limits) {
 }
 
 constexpr std::pair<std::string_view, std::string_view> kTracks[] = {
-    {"v", "v"},         {"beta", "beta"}, {"r_obs", "r-obs"}, {"a", "a"},       {"sigma", "sigma"},
-    {"boost", "boost"}, {"yaw", "yaw"},   {"pitch", "pitch"}, {"roll", "roll"}, {"fov_deg", "fov"}};
+    {"v", "v"},         {"beta", "beta"},   {"r_obs", "r-obs"},      {"a", "a"},
+    {"sigma", "sigma"}, {"boost", "boost"}, {"yaw", "yaw"},          {"pitch", "pitch"},
+    {"roll", "roll"},   {"fov_deg", "fov"}, {"dolly_mm", "dolly_mm"}};
 
 Expected<void> parseSequence(const Node& n, Job& job, const JobLimits& limits) {
   RELCAM_TRY(f, Fields::of(n, "sequence"));
@@ -318,19 +319,24 @@ Expected<void> parseSequence(const Node& n, Job& job, const JobLimits& limits) {
       using physics::MetricKind;
       const MetricKind kind = job.frame.view.metric.kind;
       const std::string_view track_name = it->first;
-      const bool fits = (track_name == "v" || track_name == "sigma")
-                            ? kind == MetricKind::kAlcubierre
-                        : track_name == "r_obs"
-                            ? (kind == MetricKind::kSchwarzschild || kind == MetricKind::kKerr)
-                        : track_name == "a"     ? kind == MetricKind::kKerr
-                        : track_name == "beta"  ? kind == MetricKind::kMinkowski
-                        : track_name == "boost" ? job.frame.view.boost.has_value()
-                                                : true;
+      const bool fits =
+          (track_name == "v" || track_name == "sigma") ? kind == MetricKind::kAlcubierre
+          : track_name == "r_obs"
+              ? (kind == MetricKind::kSchwarzschild || kind == MetricKind::kKerr)
+          : track_name == "a"     ? kind == MetricKind::kKerr
+          : track_name == "beta"  ? kind == MetricKind::kMinkowski
+          : track_name == "boost" ? job.frame.view.boost.has_value()
+          // A path of panoramas: the capture's stops, or a capture set's.
+          : track_name == "dolly_mm"
+              ? (job.capture && !job.capture->stops_mm.empty()) || job.capture_set.has_value()
+              : true;
       if (!fits) {
         return std::unexpected(at(
             track, field,
-            track_name == "boost"
-                ? std::string("needs render.boost (its direction)")
+            track_name == "boost" ? std::string("needs render.boost (its direction)")
+            : track_name == "dolly_mm"
+                ? std::string("needs dolly stops: capture.stops_mm, or a capture_set shot at "
+                              "several stops")
                 : fmt::format("not a parameter of the {} metric", physics::metricKindName(kind))));
       }
       if (!track.isSequence() || track.children().empty()) {
@@ -353,7 +359,11 @@ Expected<void> parseSequence(const Node& n, Job& job, const JobLimits& limits) {
         }
         keys.push_back({t, value});
       }
-      job.keyframes[std::string(it->second)] = std::move(keys);
+      if (track_name == "dolly_mm") {
+        job.dolly_keys = std::move(keys);  // the runner's, not the renderer's
+      } else {
+        job.keyframes[std::string(it->second)] = std::move(keys);
+      }
     }
     if (auto ok = kf.finish(); !ok) return ok;
   }
@@ -434,6 +444,35 @@ Expected<void> parseCapture(const Node& n, Job& job, const Roots& roots, const J
     }
     c.scene = scene;
   }
+  if (const Node* sn = f.optional("stops_mm")) {
+    const std::string field = f.field("stops_mm");
+    if (!sn->isSequence() || sn->children().empty()) {
+      return std::unexpected(at(*sn, field, "expected a list of dolly positions in mm"));
+    }
+    if (sn->children().size() > kMaxDollyStops) {
+      return std::unexpected(at(
+          *sn, field,
+          fmt::format("{} stops exceed the limit of {}", sn->children().size(), kMaxDollyStops)));
+    }
+    if (!cfg->mount.dolly) {
+      return std::unexpected(at(*sn, field,
+                                fmt::format("the rig {} has no dolly axis (mount.axes.dolly)",
+                                            c.rig.filename().string())));
+    }
+    const rig::AxisRange range = cfg->mount.dolly->limits;
+    for (const Node& e : sn->children()) {
+      RELCAM_TRY(mm, f.number(e, "stops_mm", -1e6, 1e6));
+      if (!range.contains(mm)) {
+        return std::unexpected(at(e, field,
+                                  fmt::format("{} mm is outside the dolly's soft limits [{}, {}]",
+                                              mm, range.min, range.max)));
+      }
+      if (std::find(c.stops_mm.begin(), c.stops_mm.end(), mm) != c.stops_mm.end()) {
+        return std::unexpected(at(e, field, fmt::format("{} mm is named twice", mm)));
+      }
+      c.stops_mm.push_back(mm);
+    }
+  }
   if (auto ok = f.finish(); !ok) return std::unexpected(ok.error());
   c.max_shots = limits.max_shots;
   if (plan != "render") {
@@ -442,11 +481,13 @@ Expected<void> parseCapture(const Node& n, Job& job, const Roots& roots, const J
     rq.vfov_deg = rig::verticalFov(cfg->camera.hfov_deg, cfg->camera.width, cfg->camera.height);
     rq.overlap = c.overlap;
     rq.region = region;
+    rq.dolly_stops_mm = c.stops_mm;
     auto made = rig::CapturePlan::make(rq);
     if (!made) return std::unexpected(at(n, "capture", made.error().message));
     c.plan_shots = made->shots().size();
-    if (auto ok = made->checkLimits(
-            rig::MountLimits{cfg->mount.pan.limits, cfg->mount.tilt.limits, std::nullopt});
+    if (auto ok = made->checkLimits(rig::MountLimits{
+            cfg->mount.pan.limits, cfg->mount.tilt.limits,
+            cfg->mount.dolly ? std::optional(cfg->mount.dolly->limits) : std::nullopt});
         !ok) {
       return std::unexpected(at(n, "capture", ok.error().message));
     }
@@ -490,6 +531,22 @@ bool validJobName(std::string_view name) {
     return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' ||
            c == '_' || c == '-';
   });
+}
+
+double Job::dollyAt(int k, const std::vector<double>& stops_mm) const {
+  const double t = frames > 1 ? double(k) / (frames - 1) : 0.0;
+  if (!dolly_keys.empty()) return render::keyValue(dolly_keys, t);
+  if (stops_mm.empty()) return 0.0;
+  return stops_mm.front() + t * (stops_mm.back() - stops_mm.front());
+}
+
+std::size_t Job::stopAt(int k, const std::vector<double>& stops_mm) const {
+  const double d = dollyAt(k, stops_mm);
+  std::size_t best = 0;
+  for (std::size_t i = 1; i < stops_mm.size(); ++i) {
+    if (std::abs(stops_mm[i] - d) < std::abs(stops_mm[best] - d)) best = i;
+  }
+  return best;
 }
 
 Expected<render::FrameRenderer::Frame> Job::frameAt(int k) const {
@@ -627,7 +684,7 @@ Expected<Job> parseJob(std::string_view text, const std::string& file_name, cons
                        "the job limit of {:.3g}",
                        cam.width, cam.height, job.frames, spp, total, limits.max_total_samples)));
   }
-  if (!job.keyframes.empty() && job.frames < 2) {
+  if ((!job.keyframes.empty() || !job.dolly_keys.empty()) && job.frames < 2) {
     return std::unexpected(
         at(seq ? *seq : root, "sequence.keyframes", "keyframes need frames >= 2"));
   }
@@ -679,6 +736,7 @@ std::string describeJob(const Job& job) {
                       {"overlap", cs.overlap},
                       {"max_attempts", cs.max_attempts},
                       {"scene", cs.scene ? cs.scene->string() : ""}};
+      if (!cs.stops_mm.empty()) j["capture"]["stops_mm"] = cs.stops_mm;
     } else {
       j["capture_set"] = job.capture_set->string();
     }
@@ -716,6 +774,7 @@ std::string describeJob(const Job& job) {
   for (const auto& [name, keys] : job.keyframes) {
     for (const auto& key : keys) k[name].push_back({key.t, key.value});
   }
+  for (const auto& key : job.dolly_keys) k["dolly_mm"].push_back({key.t, key.value});
   j["keyframes"] = k;
   j["outputs"] = {{"png", job.outputs.png},
                   {"exr", job.outputs.exr},

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <ctime>
 #include <fstream>
+#include <optional>
 #include <vector>
 
 #include "relcam/common/atomic_file.h"
@@ -37,13 +38,25 @@ std::string fileDateTime(const std::optional<fs::path>& p) {
   return buf;
 }
 
+/// A frame's place on a dolly path: the stop whose panorama it renders.
+struct FrameStop {
+  std::size_t stop = 0;
+  double dolly_mm = 0.0;  ///< the stop's position
+  double path_mm = 0.0;   ///< the frame's own position on the path (dolly_keys)
+};
+
 render::Metadata frameMetadata(const Job& job, const render::FrameRenderer::Frame& f,
                                const render::FrameRenderer::FrameReport& rep, int k,
-                               const std::string& date_time) {
+                               const std::string& date_time, const std::optional<FrameStop>& at) {
   // The date is the panorama's (when the scene was captured), not the time of rendering: a
   // re-render writes the same bytes.
   render::Metadata m = {
       {"DateTime", date_time}, {"job", job.name}, {"frame", fmt::format("{}/{}", k, job.frames)}};
+  if (at) {
+    m.push_back({"relcam:stop", fmt::format("{}", at->stop)});
+    m.push_back({"relcam:stop_dolly_mm", fmt::format("{}", at->dolly_mm)});
+    m.push_back({"relcam:path_dolly_mm", fmt::format("{}", at->path_mm)});
+  }
   for (auto& kv : render::frameMetadata(f, rep, job.panorama)) m.push_back(std::move(kv));
   return m;
 }
@@ -103,7 +116,8 @@ class FrameWriter {
         png_{job.outputs.exposure, job.outputs.tone_map},
         date_time_(date_time.empty() ? fileDateTime(job.panorama_path) : std::move(date_time)) {}
 
-  Expected<void> write(int k) {
+  /// `at`: the dolly stop the frame renders from (jobs with several stops).
+  Expected<void> write(int k, const std::optional<FrameStop>& at = std::nullopt) {
     auto f = job_.frameAt(k);
     if (!f) return std::unexpected(f.error());
     render::FrameRenderer::FrameReport rep;
@@ -120,7 +134,7 @@ class FrameWriter {
       table_ms_ += rep.table.table_ms + rep.table.resample_ms;
       last_table_ = table_key;
     }
-    const auto meta = frameMetadata(job_, *f, rep, k, date_time_);
+    const auto meta = frameMetadata(job_, *f, rep, k, date_time_, at);
     for (const char* ext : {"exr", "png"}) {
       if (!(std::string_view(ext) == "exr" ? job_.outputs.exr : job_.outputs.png)) continue;
       if (auto ok = render::writeImage(out_ / frameFileName(k, ext), *img, meta, png_); !ok) {
@@ -305,9 +319,10 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
   }
   removeStaleTemporaries(o.out_dir);
 
-  // Capture and stitch: the job as rendered reads the stitched panorama.
+  // Capture and stitch: the job as rendered reads the stitched panorama (one per dolly stop).
   Job staged_job;
   std::string date_time;
+  std::vector<detail::StopPanorama> stops;
   if (staged) {
     auto st = detail::preparePanorama(job_in, o,
                                       [&](const std::string& stage, int done, int total, double f) {
@@ -336,14 +351,32 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
     staged_job = job_in;
     staged_job.panorama_path = st->path;
     date_time = st->date_time;
+    stops = st->stops;
   }
   const Job& job = staged ? staged_job : job_in;
+  // A path of panoramas: frame k renders from the stop nearest its dolly position.
+  const bool several = stops.size() > 1;
+  std::vector<double> stops_mm;
+  std::vector<Job> stop_jobs;  // the job as rendered from each stop's panorama
+  for (const auto& sp : stops) {
+    stops_mm.push_back(sp.dolly_mm.value_or(0.0));
+    stop_jobs.push_back(job);
+    stop_jobs.back().panorama_path = o.out_dir / sp.panorama;
+  }
+  auto frameStop = [&](int k) -> std::optional<FrameStop> {
+    if (!several) return std::nullopt;
+    const std::size_t i = job.stopAt(k, stops_mm);
+    return FrameStop{stops[i].stop, stops_mm[i], job.dollyAt(k, stops_mm)};
+  };
 
-  // The checkpoint: resume only a run of this very job on this very panorama.
+  // The checkpoint: resume only a run of this very job on this very panorama (every stop's).
   report("load", 0, 0.0);
-  auto pano_hash_or = panoramaHash(job);
-  if (!pano_hash_or) return std::unexpected(pano_hash_or.error());
-  const std::string pano_hash = *pano_hash_or;
+  std::string pano_hash;
+  for (const Job& sj : several ? stop_jobs : std::vector<Job>{job}) {
+    auto h = panoramaHash(sj);
+    if (!h) return std::unexpected(h.error());
+    pano_hash += (pano_hash.empty() ? "" : ",") + *h;
+  }
   const std::string job_hash = jobHash(job);
   const fs::path checkpoint = o.out_dir / ".checkpoint.json";
   int start = 0;
@@ -376,22 +409,39 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
   const int total_steps = job.frames + (job.outputs.movie ? std::max(1, job.frames / 10) : 0);
   if (start < job.frames) {
     RendererCache local;
-    auto renderer = openRenderer(job, pano_hash, o, local);
-    if (!renderer) return std::unexpected(renderer.error());
-    FrameWriter writer(job, **renderer, o.out_dir, date_time);
+    std::optional<FrameWriter> writer;
+    std::optional<std::size_t> writer_stop;  // the stop `writer` renders from
     for (int k = start; k < job.frames; ++k) {
       if (o.should_stop && o.should_stop()) {
         res.frames_done = k;
         res.total_ms = msSince(t_start);
-        writer.addTo(res);
+        if (writer) writer->addTo(res);
         log(fmt::format("stopped after frame {} (checkpoint kept)", k));
         return res;
       }
-      if (auto ok = writer.write(k); !ok) return std::unexpected(ok.error());
+      const auto at = frameStop(k);
+      const std::size_t i = several ? job.stopAt(k, stops_mm) : 0;
+      if (!writer || writer_stop != i) {
+        // The first frame, or the path reaches the next stop: its panorama.
+        if (writer) writer->addTo(res);
+        writer.reset();
+        const Job& sj = several ? stop_jobs[i] : job;
+        auto h = panoramaHash(sj);
+        if (!h) return std::unexpected(h.error());
+        auto renderer = openRenderer(sj, *h, o, local);
+        if (!renderer) return std::unexpected(renderer.error());
+        writer.emplace(sj, **renderer, o.out_dir, date_time);
+        writer_stop = i;
+        if (several) {
+          log(fmt::format("frames from stop {} (dolly {} mm): {}", at->stop, at->dolly_mm,
+                          stops[i].panorama));
+        }
+      }
+      if (auto ok = writer->write(k, at); !ok) return std::unexpected(ok.error());
       if (auto ok = writeCheckpoint(k + 1, false); !ok) return std::unexpected(ok.error());
       report("frames", k + 1, double(k + 1) / total_steps);
     }
-    writer.addTo(res);
+    if (writer) writer->addTo(res);
   }
   res.frames_done = job.frames;
   if (job.outputs.movie && !(movie_done && fs::exists(o.out_dir / "movie.mp4", ec))) {
@@ -414,9 +464,17 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
     if (job.outputs.exr) res.outputs.push_back(frameFileName(k, "exr"));
   }
   if (job.outputs.movie) res.outputs.push_back("movie.mp4");
-  if (staged) {
-    res.outputs.push_back("panorama.exr");
-    res.outputs.push_back("stitch-report.json");
+  for (const auto& sp : stops) {
+    res.outputs.push_back(sp.panorama);
+    res.outputs.push_back(sp.report);
+  }
+  if (several && res.stitch.contains("stops")) {
+    // Which frames each stop's panorama rendered.
+    for (std::size_t i = 0; i < stops.size(); ++i) {
+      int n = 0;
+      for (int k = 0; k < job.frames; ++k) n += job.stopAt(k, stops_mm) == i ? 1 : 0;
+      res.stitch["stops"][i]["frames"] = n;
+    }
   }
   res.completed = true;
   res.total_ms = msSince(t_start);

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <map>
 #include <memory>
 #include <optional>
 #include <span>
@@ -49,6 +50,7 @@ Expected<rig::CapturePlan> jobPlan(const Job& job, const rig::CameraInfo& cam) {
   rq.vfov_deg =
       cam.vfov_deg > 0 ? cam.vfov_deg : rig::verticalFov(cam.hfov_deg, cam.width, cam.height);
   rq.overlap = c.overlap;
+  rq.dolly_stops_mm = c.stops_mm;
   if (c.plan.starts_with("region:")) {
     auto g = rig::parseRegion(std::string_view(c.plan).substr(7));
     if (!g) return std::unexpected(g.error());
@@ -94,8 +96,9 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
   if (!plan) return std::unexpected(plan.error());
   if (c.plan == "render") {
     // Checked at parse time for the other plans.
-    if (auto ok = plan->checkLimits(
-            rig::MountLimits{cfg->mount.pan.limits, cfg->mount.tilt.limits, std::nullopt});
+    if (auto ok = plan->checkLimits(rig::MountLimits{
+            cfg->mount.pan.limits, cfg->mount.tilt.limits,
+            cfg->mount.dolly ? std::optional(cfg->mount.dolly->limits) : std::nullopt});
         !ok) {
       return std::unexpected(ok.error());
     }
@@ -106,8 +109,11 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
                               plan->shots().size(), c.max_shots));
     }
     if (o.log) {
-      o.log(fmt::format("capture: {} shots cover what the frames see (plan: render)",
-                        plan->shots().size()));
+      o.log(fmt::format(
+          "capture: {} shots cover what the frames see (plan: render{})", plan->shots().size(),
+          c.stops_mm.size() > 1
+              ? fmt::format(", {} per dolly stop", plan->shots().size() / c.stops_mm.size())
+              : ""));
     }
   }
   rig::CaptureOptions co;
@@ -219,26 +225,28 @@ Expected<void> checkCaptureSetFiles(const fs::path& dir, const rig::CaptureSet& 
   return {};
 }
 
+using Shots = std::vector<rig::ShotRecord>;
+
 /// What a stitch depends on: the images (their SHA-256), the calibration and the options.
-Expected<std::string> stitchKey(const Job& job, const rig::CaptureSet& set) {
+Expected<std::string> stitchKey(const Job& job, const Shots& shots) {
   auto cal = fileHash(job.stitch->calibration);
   if (!cal) return std::unexpected(cal.error());
   std::string s = fmt::format("stitch/1|{}|{}|{}", *cal, job.stitch->width, job.stitch->bands);
-  for (const auto& shot : set.shots) s += fmt::format("|{}:{}", shot.index, shot.sha256);
+  for (const auto& shot : shots) s += fmt::format("|{}:{}", shot.index, shot.sha256);
   return fmt::format("{:016x}", XXH3_64bits(s.data(), s.size()));
 }
 
 /// The shared panorama cache's key: SHA-256 (jobs are untrusted: another job must not be able
 /// to make a panorama that answers for this one) of the calibration's bytes, the stitch options
 /// and every shot's SHA-256.
-Expected<std::string> panoramaCacheKey(const Job& job, const rig::CaptureSet& set) {
+Expected<std::string> panoramaCacheKey(const Job& job, const Shots& shots) {
   auto cal = readFile(job.stitch->calibration, 64u << 20);
   if (!cal) return std::unexpected(cal.error());
   std::string s =
       fmt::format("relcam-panorama/1|{}|{}|{}",
                   rig::sha256Hex({reinterpret_cast<const std::uint8_t*>(cal->data()), cal->size()}),
                   job.stitch->width, job.stitch->bands);
-  for (const auto& shot : set.shots) s += fmt::format("|{}:{}", shot.index, shot.sha256);
+  for (const auto& shot : shots) s += fmt::format("|{}:{}", shot.index, shot.sha256);
   return rig::sha256Hex({reinterpret_cast<const std::uint8_t*>(s.data()), s.size()});
 }
 
@@ -309,6 +317,105 @@ nlohmann::json stitchSummary(const calib::StitchResult& r) {
           {"diagnostics", r.diagnostics}};
 }
 
+/// Stitches one stop's shots into OUT/<sp.panorama> with its report: skipped when the state
+/// file records the same key, copied when the panorama cache has it. false: should_stop ended
+/// it (resumable).
+Expected<bool> stitchStop(const Job& job, const RunOptions& o, const fs::path& dir,
+                          const Shots& shots, bool several, StopPanorama& sp,
+                          const std::string& date_time, const std::string& state_name) {
+  const fs::path path = o.out_dir / sp.panorama;
+  const std::string where =
+      several ? fmt::format(" (stop {}, dolly {} mm)", sp.stop, *sp.dolly_mm) : "";
+  auto key = stitchKey(job, shots);
+  if (!key) return std::unexpected(key.error());
+  const fs::path state = o.out_dir / state_name;
+  std::error_code ec;
+  if (auto text = readFile(state, 1u << 20); text && fs::exists(path, ec)) {
+    auto j = nlohmann::json::parse(*text, nullptr, false);
+    if (!j.is_discarded() && j.value("key", "") == *key) {
+      sp.stitch = j.value("summary", nlohmann::json::object());
+      return true;
+    }
+  }
+  auto saveState = [&]() -> Expected<void> {
+    const nlohmann::json j = {{"schema", 1}, {"key", *key}, {"summary", sp.stitch}};
+    return writeFileAtomic(state, j.dump() + "\n");
+  };
+  // Stitched before, by this or another job, from the same images, calibration and options.
+  std::string cache_key;
+  if (!o.panorama_cache.empty()) {
+    auto ck = panoramaCacheKey(job, shots);
+    if (!ck) return std::unexpected(ck.error());
+    cache_key = *ck;
+    auto cached = panoramaFromCache(o.panorama_cache, cache_key, path, o);
+    if (!cached) return std::unexpected(cached.error());
+    if (*cached) {
+      sp.stitch = (**cached).value("summary", nlohmann::json::object());
+      if (auto ok =
+              writeFileAtomic(o.out_dir / sp.report,
+                              (**cached).value("report", nlohmann::json::object()).dump(2) + "\n");
+          !ok) {
+        return std::unexpected(ok.error());
+      }
+      if (auto ok = saveState(); !ok) return std::unexpected(ok.error());
+      if (o.log) {
+        o.log(fmt::format("stitch{}: the panorama cache has it ({})", where,
+                          cache_key.substr(0, 16)));
+      }
+      sp.from_cache = true;
+      return true;
+    }
+  }
+  if (o.should_stop && o.should_stop()) return false;
+  auto cal = calib::readCalibration(job.stitch->calibration);
+  if (!cal) return std::unexpected(cal.error());
+  calib::StitchOptions so;
+  so.width = job.stitch->width;
+  so.bands = job.stitch->bands;
+  so.threads = o.threads > 0 ? o.threads : int(std::max(1u, std::thread::hardware_concurrency()));
+  so.deterministic = true;
+  if (several) so.stop = sp.stop;
+  so.progress = [&](const std::string& m) {
+    if (!o.log) return;
+    // "stitch: 24 shots ..." -> "stitch (stop 1, dolly 200 mm): 24 shots ..."
+    o.log(several && m.starts_with("stitch:") ? "stitch" + where + m.substr(6) : m);
+  };
+  so.should_stop = o.should_stop;  // SIGTERM need not wait for the whole stitch
+  const auto t0 = SteadyClock::now();
+  auto r = calib::stitchCapture(dir, *cal, so);
+  if (!r && r.error().sys_errno == ECANCELED && o.should_stop && o.should_stop()) {
+    if (o.log)
+      o.log(fmt::format("{}{}; it runs again at the next start", r.error().message, where));
+    return false;  // not completed: the job stops, resumable
+  }
+  if (!r) {
+    Error e = r.error();
+    e.message = fmt::format("stitch{}: {}", where, e.message);
+    return std::unexpected(std::move(e));
+  }
+  for (const auto& d : r->diagnostics) {
+    if (o.log) o.log(fmt::format("stitch{}: warning: {}", where, d));
+  }
+  // The report with its timings beside the panorama; the panorama's own metadata without them,
+  // so that the same capture stitches to the same bytes.
+  const nlohmann::json stitch_report = calib::stitchReport(*r);
+  if (auto ok = writeFileAtomic(o.out_dir / sp.report, stitch_report.dump(2) + "\n"); !ok) {
+    return std::unexpected(ok.error());
+  }
+  r->timings = {};
+  if (auto ok = calib::writePanoramaExr(path, *r, date_time); !ok) {
+    return std::unexpected(ok.error());
+  }
+  sp.stitch_ms = msSince(t0);
+  sp.stitch = stitchSummary(*r);
+  sp.stitched_now = true;
+  if (!cache_key.empty()) {
+    panoramaToCache(o.panorama_cache, cache_key, path, sp.stitch, stitch_report, o);
+  }
+  if (auto ok = saveState(); !ok) return std::unexpected(ok.error());
+  return true;
+}
+
 }  // namespace
 
 Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
@@ -334,94 +441,67 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
   st.date_time = exifDateTime(set->created);
   if (st.shots_total == 0) st.shots_total = int(set->shots.size());
 
-  auto key = stitchKey(job, *set);
-  if (!key) return std::unexpected(key.error());
-  const fs::path state = o.out_dir / ".stitch.json";
-  std::error_code ec;
-  if (auto text = readFile(state, 1u << 20); text && fs::exists(st.path, ec)) {
-    auto j = nlohmann::json::parse(*text, nullptr, false);
-    if (!j.is_discarded() && j.value("key", "") == *key) {
-      st.stitch = j.value("summary", nlohmann::json::object());
-      st.completed = true;
-      report("stitch", 1, 1, 1.0);
-      return st;
+  // One panorama per dolly stop, in stop order.
+  std::map<std::size_t, Shots> by_stop;
+  for (const auto& shot : set->shots) by_stop[shot.stop].push_back(shot);
+  if (by_stop.empty()) {
+    return fail(ErrorCode::kInvalidArgument, fmt::format("{}: no shots to stitch", dir.string()));
+  }
+  const bool several = by_stop.size() > 1;
+  if (!several && !job.dolly_keys.empty() && !job.capture) {
+    return fail(
+        ErrorCode::kInvalidArgument,
+        fmt::format("sequence.keyframes.dolly_mm: the capture set {} has one stop", dir.string()));
+  }
+  std::size_t done = 0;
+  for (const auto& [stop, shots] : by_stop) {
+    StopPanorama sp;
+    sp.stop = stop;
+    sp.dolly_mm = shots.front().commanded.dolly_mm;
+    if (several && !sp.dolly_mm) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("{}: stop {} has no dolly position", dir.string(), stop));
     }
+    const std::string suffix = several ? fmt::format("-stop{}", stop) : "";
+    sp.panorama = "panorama" + suffix + ".exr";
+    sp.report = "stitch-report" + suffix + ".json";
+    report("stitch", int(done), int(by_stop.size()), double(done) / double(by_stop.size()));
+    auto ok =
+        stitchStop(job, o, dir, shots, several, sp, st.date_time, ".stitch" + suffix + ".json");
+    if (!ok) return std::unexpected(ok.error());
+    if (!*ok) return st;  // stopped: resumable
+    st.stitch_ms += sp.stitch_ms;
+    st.stops.push_back(std::move(sp));
+    ++done;
+    report("stitch", int(done), int(by_stop.size()), double(done) / double(by_stop.size()));
   }
-  // Stitched before, by this or another job, from the same images, calibration and options.
-  std::string cache_key;
-  if (!o.panorama_cache.empty()) {
-    auto ck = panoramaCacheKey(job, *set);
-    if (!ck) return std::unexpected(ck.error());
-    cache_key = *ck;
-    auto cached = panoramaFromCache(o.panorama_cache, cache_key, st.path, o);
-    if (!cached) return std::unexpected(cached.error());
-    if (*cached) {
-      st.stitch = (**cached).value("summary", nlohmann::json::object());
-      if (auto ok =
-              writeFileAtomic(o.out_dir / "stitch-report.json",
-                              (**cached).value("report", nlohmann::json::object()).dump(2) + "\n");
-          !ok) {
-        return std::unexpected(ok.error());
-      }
-      const nlohmann::json j = {{"schema", 1}, {"key", *key}, {"summary", st.stitch}};
-      if (auto ok = writeFileAtomic(state, j.dump() + "\n"); !ok)
-        return std::unexpected(ok.error());
-      if (o.log)
-        o.log(fmt::format("stitch: the panorama cache has it ({})", cache_key.substr(0, 16)));
-      st.from_cache = true;
-      st.completed = true;
-      report("stitch", 1, 1, 1.0);
-      return st;
+  st.path = o.out_dir / st.stops.front().panorama;
+  st.stitched_now = std::any_of(st.stops.begin(), st.stops.end(),
+                                [](const StopPanorama& p) { return p.stitched_now; });
+  st.from_cache = std::all_of(st.stops.begin(), st.stops.end(),
+                              [](const StopPanorama& p) { return p.from_cache; });
+  if (!several) {
+    st.stitch = st.stops.front().stitch;
+  } else {
+    nlohmann::json stops = nlohmann::json::array();
+    double coverage = 100.0, rms = 0.0;
+    std::size_t shots = 0;
+    for (const auto& p : st.stops) {
+      nlohmann::json e = p.stitch;
+      e["stop"] = p.stop;
+      e["dolly_mm"] = *p.dolly_mm;
+      e["panorama"] = p.panorama;
+      coverage = std::min(coverage, p.stitch.value("coverage_percent", 0.0));
+      rms = std::max(rms, p.stitch.value("residual_rms_px", 0.0));
+      shots += p.stitch.value("shots", std::size_t(0));
+      stops.push_back(std::move(e));
     }
+    st.stitch = {{"shots", shots},
+                 {"coverage_percent", coverage},
+                 {"residual_rms_px", rms},
+                 {"stops", std::move(stops)}};
   }
-  if (o.should_stop && o.should_stop()) return st;
-  report("stitch", 0, 1, 0.0);
-  auto cal = calib::readCalibration(job.stitch->calibration);
-  if (!cal) return std::unexpected(cal.error());
-  calib::StitchOptions so;
-  so.width = job.stitch->width;
-  so.bands = job.stitch->bands;
-  so.threads = o.threads > 0 ? o.threads : int(std::max(1u, std::thread::hardware_concurrency()));
-  so.deterministic = true;
-  so.progress = [&](const std::string& m) {
-    if (o.log) o.log(m);
-  };
-  so.should_stop = o.should_stop;  // SIGTERM need not wait for the whole stitch
-  const auto t0 = SteadyClock::now();
-  auto r = calib::stitchCapture(dir, *cal, so);
-  if (!r && r.error().sys_errno == ECANCELED && o.should_stop && o.should_stop()) {
-    if (o.log) o.log(fmt::format("{}; it runs again at the next start", r.error().message));
-    return st;  // not completed: the job stops, resumable
-  }
-  if (!r) {
-    Error e = r.error();
-    e.message = fmt::format("stitch: {}", e.message);
-    return std::unexpected(std::move(e));
-  }
-  for (const auto& d : r->diagnostics) {
-    if (o.log) o.log(fmt::format("stitch: warning: {}", d));
-  }
-  // The report with its timings beside the panorama; the panorama's own metadata without them,
-  // so that the same capture stitches to the same bytes.
-  const nlohmann::json stitch_report = calib::stitchReport(*r);
-  if (auto ok = writeFileAtomic(o.out_dir / "stitch-report.json", stitch_report.dump(2) + "\n");
-      !ok) {
-    return std::unexpected(ok.error());
-  }
-  r->timings = {};
-  if (auto ok = calib::writePanoramaExr(st.path, *r, st.date_time); !ok) {
-    return std::unexpected(ok.error());
-  }
-  st.stitch_ms = msSince(t0);
-  st.stitch = stitchSummary(*r);
-  st.stitched_now = true;
-  if (!cache_key.empty()) {
-    panoramaToCache(o.panorama_cache, cache_key, st.path, st.stitch, stitch_report, o);
-  }
-  const nlohmann::json j = {{"schema", 1}, {"key", *key}, {"summary", st.stitch}};
-  if (auto ok = writeFileAtomic(state, j.dump() + "\n"); !ok) return std::unexpected(ok.error());
   st.completed = true;
-  report("stitch", 1, 1, 1.0);
   return st;
 }
 

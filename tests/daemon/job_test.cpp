@@ -187,6 +187,46 @@ TEST(CaptureJob, ValidAndHostileCaptureSections) {
     if (at != std::string::npos) t.replace(at, from.size(), to);
     return t;
   };
+  // The rig without its dolly axis (the block from "    dolly:" to its "home").
+  {
+    std::string rig = test::slurp(dir / "rig.yaml");
+    const auto a = rig.find("    dolly:");
+    const auto b = rig.find("      home: 0\n", a);
+    ASSERT_NE(a, std::string::npos);
+    rig.erase(a, b + 14 - a);
+    std::ofstream(dir / "rig-no-dolly.yaml") << rig;
+  }
+  const std::string track = "r_obs: [[0, 10], [1, 5]]";
+  auto stops = [&](const std::string& list, const std::string& dolly = "") {
+    std::string t = sub("overlap: 0.3", "overlap: 0.3\n  stops_mm: " + list);
+    if (!dolly.empty()) t.replace(t.find(track), track.size(), track + "\n    dolly_mm: " + dolly);
+    return t;
+  };
+  std::string many_stops = "[0";
+  for (int i = 1; i < 65; ++i) many_stops += fmt::format(", {}", i);
+  many_stops += "]";
+  const std::string dolly_track = sub(track, track + "\n    dolly_mm: [[0, 0], [1, 100]]");
+
+  // Two stops and a path between them: twice the shots; frame k's stop is the nearest one.
+  {
+    auto two = parseJob(stops("[0, 250]", "[[0, 0], [1, 250]]"), "two.yaml", r, JobLimits{});
+    ASSERT_TRUE(two) << two.error().describe();
+    EXPECT_EQ(two->capture->stops_mm, (std::vector<double>{0, 250}));
+    EXPECT_EQ(two->capture->plan_shots, 96u);
+    ASSERT_EQ(two->dolly_keys.size(), 2u);
+    EXPECT_FALSE(two->keyframes.count("dolly_mm")) << "the renderer's tracks stay its own";
+    // 4 frames at 0, 83.3, 166.7 and 250 mm.
+    std::vector<std::size_t> at;
+    for (int k = 0; k < 4; ++k) at.push_back(two->stopAt(k, two->capture->stops_mm));
+    EXPECT_EQ(at, (std::vector<std::size_t>{0, 0, 1, 1}));
+    EXPECT_NEAR(two->dollyAt(1, two->capture->stops_mm), 250.0 / 3, 1e-9);
+    EXPECT_NE(jobHash(*two), jobHash(*job)) << "the stops are part of the job";
+    auto back = parseJob(stops("[0, 250]", "[[0, 250], [1, 0]]"), "back.yaml", r, JobLimits{});
+    ASSERT_TRUE(back) << back.error().describe();
+    EXPECT_EQ(back->stopAt(0, back->capture->stops_mm), 1u);
+    EXPECT_NE(jobHash(*two), jobHash(*back)) << "so is the path";
+  }
+
   struct Case {
     std::string name, text, expect;
   };
@@ -226,6 +266,21 @@ TEST(CaptureJob, ValidAndHostileCaptureSections) {
       {"stitch-width-huge", sub("width: 512", "width: 100000"), "stitch.width"},
       {"stitch-bands", sub("bands: 4", "bands: 99"), "stitch.bands"},
       {"stitch-unknown", sub("bands: 4", "bands: 4\n  seams: graphcut"), "seams"},
+      // Dolly stops: a list of distinct positions within the rail's soft limits, on a rig that
+      // has a dolly; the dolly_mm track only with stops.
+      {"stops-scalar", stops("5"), "capture.stops_mm: expected a list"},
+      {"stops-empty", stops("[]"), "capture.stops_mm: expected a list"},
+      {"stops-text", stops("[0, far]"), "capture.stops_mm: expected a finite number"},
+      {"stops-nan", stops("[0, .nan]"), "capture.stops_mm: expected a finite number"},
+      {"stops-outside", stops("[0, 600]"), "600 mm is outside the dolly's soft limits [-500, 500]"},
+      {"stops-twice", stops("[0, 100, 0]"), "0 mm is named twice"},
+      {"stops-too-many", stops(many_stops), "65 stops exceed the limit of 64"},
+      {"stops-too-many-shots", stops("[0, 100, 200, 300, 400]"), "240 shots, more than the limit"},
+      {"stops-no-dolly", sub("rig: rig.yaml", "rig: rig-no-dolly.yaml\n  stops_mm: [0, 100]"),
+       "has no dolly axis"},
+      {"dolly-track-without-stops", dolly_track, "needs dolly stops"},
+      {"dolly-track-scalar", stops("[0, 100]", "5"),
+       "sequence.keyframes.dolly_mm: expected a list"},
   };
   std::string set_job = good.substr(good.find("stitch:"));
   const std::vector<Case> set_cases = {
@@ -249,7 +304,7 @@ TEST(CaptureJob, ValidAndHostileCaptureSections) {
       ++n;
     }
   }
-  EXPECT_EQ(n, 31);
+  EXPECT_EQ(n, 42);
   // A capture set directory parses.
   auto ok = parseJob("version: 1\ncapture_set: sets/empty\n" + set_job, "set.yaml", r, JobLimits{});
   ASSERT_TRUE(ok) << ok.error().describe();

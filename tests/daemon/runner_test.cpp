@@ -13,6 +13,8 @@
 
 #include "relcam/daemon/job.h"
 #include "relcam/render/image.h"
+#include "relcam/rig/sim_scene.h"
+#include "support/temp_dir.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -514,6 +516,132 @@ outputs: {png: false, exr: true}
   EXPECT_GT(q.psnr_db, 35.0);
   EXPECT_GT(q.ssim, 0.97);
   if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+}
+
+/// A path of panoramas: `capture.stops_mm` shoots the plan at each dolly stop (the simulated
+/// rail carries the head, so the room's near objects shift between stops), each stop is
+/// stitched into its own panorama, and frame k renders from the stop nearest its place on the
+/// path (`sequence.keyframes.dolly_mm`), pixel for pixel what a job on that stop's panorama
+/// renders. A stop during the second stop's stitch resumes there: the first stop is not
+/// stitched again and the outputs are the bytes of an uninterrupted run.
+TEST(StagedRunner, DollyStopsStitchAPanoramaEachAndTheFramesFollowThePath) {
+  const fs::path dir = testing_support::testTempDir("relcam-staged-dolly");
+  std::string text = test::writeCaptureJob(dir, "dolly", 4, 256);
+  {
+    std::string rig = slurp(dir / "rig.yaml");
+    rig.replace(rig.find("near: none"), 10, "near: room");  // near objects: parallax
+    std::ofstream(dir / "rig.yaml") << rig;
+  }
+  auto sub = [&](const std::string& from, const std::string& to) {
+    const auto at = text.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    text.replace(at, from.size(), to);
+  };
+  sub("plan: full", "plan: region:-60:60:-20:20\n  stops_mm: [0, 300]");
+  // Not as close as r = 5, where the hole's shadow fills the whole view.
+  sub("r_obs: [[0, 10], [1, 5]]", "r_obs: [[0, 10], [1, 8]]\n    dolly_mm: [[0, 0], [1, 300]]");
+  Roots roots;
+  roots.inputs = {dir, fs::path(RELCAM_SOURCE_DIR) / "data"};
+  roots = *roots.resolved();
+  auto job = parseJob(text, (dir / "dolly.yaml").string(), roots, JobLimits{});
+  ASSERT_TRUE(job) << job.error().describe();
+  ASSERT_EQ(job->capture->stops_mm.size(), 2u);
+  const int per_stop = int(job->capture->plan_shots / 2);
+  ASSERT_GT(per_stop, 3);
+
+  std::vector<std::string> log;
+  RunOptions o;
+  o.out_dir = dir / "full";
+  o.threads = 2;
+  o.log = [&](std::string_view l) { log.emplace_back(l); };
+  auto full = runJob(*job, o);
+  ASSERT_TRUE(full) << full.error().describe();
+  ASSERT_TRUE(full->completed);
+  EXPECT_EQ(full->shots_captured, 2 * per_stop);
+  for (const char* name : {"panorama-stop0.exr", "panorama-stop1.exr", "stitch-report-stop0.json",
+                           "stitch-report-stop1.json"}) {
+    EXPECT_NE(std::find(full->outputs.begin(), full->outputs.end(), name), full->outputs.end())
+        << name;
+    EXPECT_TRUE(fs::exists(dir / "full" / name)) << name;
+  }
+  EXPECT_FALSE(fs::exists(dir / "full/panorama.exr"));
+  const nlohmann::json stops = full->stitch.value("stops", nlohmann::json::array());
+  ASSERT_EQ(stops.size(), 2u) << full->stitch.dump();
+  EXPECT_EQ(stops[0]["dolly_mm"].get<double>(), 0.0);
+  EXPECT_EQ(stops[1]["dolly_mm"].get<double>(), 300.0);
+  // Frames at 0, 100, 200 and 300 mm: two from each stop.
+  EXPECT_EQ(stops[0]["frames"].get<int>(), 2);
+  EXPECT_EQ(stops[1]["frames"].get<int>(), 2);
+  EXPECT_EQ(stops[0]["shots"].get<int>(), per_stop);
+
+  // The rail moved the head: the true optical centres of the two stops 300 mm apart along x.
+  auto truth = rig::readGroundTruth(dir / "full/capture");
+  ASSERT_TRUE(truth) << truth.error().describe();
+  ASSERT_EQ(truth->shots.size(), std::size_t(2 * per_stop));
+  const Eigen::Vector3d shift = truth->shots[std::size_t(per_stop)].pose.centre_mm -
+                                truth->shots[std::size_t(per_stop) - 1].pose.centre_mm;
+  EXPECT_NEAR(shift.x(), 300.0, 1.0) << shift.transpose();
+  // ...so the near room looks different from the second stop.
+  auto p0 = render::loadImage(dir / "full/panorama-stop0.exr");
+  auto p1 = render::loadImage(dir / "full/panorama-stop1.exr");
+  ASSERT_TRUE(p0 && p1);
+  const auto pq = render::compareImages(*p1, *p0);
+  std::cerr << fmt::format("[dolly] {} shots a stop; the stops' panoramas {:.1f} dB apart\n",
+                           per_stop, pq.psnr_db);
+  EXPECT_LT(pq.psnr_db, 30.0);
+
+  // Each frame is what a job on its stop's panorama renders.
+  for (int s = 0; s < 2; ++s) {
+    Job on = *job;
+    on.capture.reset();
+    on.stitch.reset();
+    on.dolly_keys.clear();
+    on.panorama_path = dir / fmt::format("full/panorama-stop{}.exr", s);
+    on.panorama = on.panorama_path->string();
+    RunOptions so;
+    so.out_dir = dir / fmt::format("stop{}", s);
+    so.threads = 2;
+    auto r = runJob(on, so);
+    ASSERT_TRUE(r && r->completed) << (r ? "" : r.error().describe());
+    for (int k = 0; k < 4; ++k) {
+      auto a = render::loadImage(dir / "full" / frameFileName(k, "exr"));
+      auto b = render::loadImage(so.out_dir / frameFileName(k, "exr"));
+      ASSERT_TRUE(a && b);
+      const bool from_this_stop = (k >= 2) == (s == 1);
+      EXPECT_EQ(a->rgba == b->rgba, from_this_stop) << "frame " << k << ", stop " << s;
+    }
+  }
+
+  // Stopped in the second stop's stitch, then resumed.
+  log.clear();
+  RunOptions p = o;
+  p.out_dir = dir / "part";
+  bool in_stop1 = false;
+  p.log = [&](std::string_view l) {
+    log.emplace_back(l);
+    if (l.starts_with("stitch (stop 1, dolly 300 mm): ")) in_stop1 = true;
+  };
+  p.should_stop = [&] { return in_stop1; };
+  auto part = runJob(*job, p);
+  ASSERT_TRUE(part) << part.error().describe();
+  EXPECT_FALSE(part->completed);
+  EXPECT_TRUE(fs::exists(dir / "part/panorama-stop0.exr"));
+  EXPECT_FALSE(fs::exists(dir / "part/panorama-stop1.exr"));
+  log.clear();
+  p.should_stop = {};
+  p.log = [&](std::string_view l) { log.emplace_back(l); };
+  auto rest = runJob(*job, p);
+  ASSERT_TRUE(rest) << rest.error().describe();
+  ASSERT_TRUE(rest->completed);
+  EXPECT_EQ(rest->shots_captured, 0);
+  EXPECT_TRUE(rest->stitched_now);
+  EXPECT_FALSE(std::any_of(log.begin(), log.end(), [](const std::string& l) {
+    return l.starts_with("stitch (stop 0");
+  })) << "stop 0 was stitched again";
+  for (const auto& name : full->outputs) {
+    if (name.starts_with("stitch-report")) continue;  // they record the stitch's timings
+    EXPECT_TRUE(slurp(dir / "full" / name) == slurp(dir / "part" / name)) << name << " differs";
+  }
 }
 
 /// The panorama cache: a second job on the same capture set, calibration and stitch options

@@ -44,7 +44,13 @@ struct CaptureStage {
   int max_shots = 0;
   /// Simulated camera only: the far environment it photographs (a panorama file).
   std::optional<std::filesystem::path> scene;
+  /// Dolly positions (mm, distinct, within the dolly's soft limits), in capture order: the rig
+  /// shoots the plan at each, and each stop is stitched into its own panorama. Empty: one
+  /// stop where the dolly is (or no dolly).
+  std::vector<double> stops_mm;
 };
+
+inline constexpr std::size_t kMaxDollyStops = 64;
 
 /// The stitch stage: a capture set and the rig's calibration -> the panorama the render reads.
 struct StitchStage {
@@ -69,6 +75,10 @@ struct Job {
   std::optional<StitchStage> stitch;
   render::FrameRenderer::Frame frame;  ///< before keyframes apply
   render::Keyframes keyframes;
+  /// The observer's place on the dolly path over the sequence (`sequence.keyframes.dolly_mm`):
+  /// each frame renders from the panorama of the stop nearest its position. Empty: from the
+  /// first stop to the last, evenly over the sequence.
+  std::vector<render::Key> dolly_keys;
   int frames = 1;
   double fps = 30.0;
   JobOutputs outputs;
@@ -77,6 +87,10 @@ struct Job {
 
   /// Frame k of the sequence with its keyframes applied.
   [[nodiscard]] Expected<render::FrameRenderer::Frame> frameAt(int k) const;
+  /// The dolly position of frame k (dolly_keys, or the even path from the first of `stops_mm`
+  /// to the last), and the index of the stop nearest it (the first of equals).
+  [[nodiscard]] double dollyAt(int k, const std::vector<double>& stops_mm) const;
+  [[nodiscard]] std::size_t stopAt(int k, const std::vector<double>& stops_mm) const;
 };
 
 /// Parses and validates a job. `file_name` names the source in messages.
