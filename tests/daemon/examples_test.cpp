@@ -95,9 +95,18 @@ TEST_F(RelcamdTest, EveryExampleJobRunsThroughRelcamdToDone) {
       }
       const auto set = nlohmann::json::parse(slurp(out / "capture/capture.json"));
       EXPECT_TRUE(set.is_object());
-      EXPECT_GT(fs::file_size(out / "panorama.exr"), 100000u);
-      const auto report = nlohmann::json::parse(slurp(out / "stitch-report.json"));
-      EXPECT_TRUE(report.is_object());
+      // One panorama per dolly stop (lab-dolly.yaml), or the one.
+      const std::size_t stops = std::max<std::size_t>(1, job.capture->stops_mm.size());
+      for (std::size_t k = 0; k < stops; ++k) {
+        const std::string suffix = stops > 1 ? fmt::format("-stop{}", k) : "";
+        EXPECT_GT(fs::file_size(out / ("panorama" + suffix + ".exr")), 100000u) << suffix;
+        const auto report =
+            nlohmann::json::parse(slurp(out / ("stitch-report" + suffix + ".json")));
+        EXPECT_TRUE(report.is_object());
+      }
+      if (stops > 1) {
+        EXPECT_EQ(result["figures"]["stitch"]["stops"].size(), stops) << result.dump();
+      }
     }
   }
   std::string list;

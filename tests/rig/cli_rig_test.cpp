@@ -91,8 +91,14 @@ TEST(CliRig, SceneCameraCaptureWritesGroundTruth) {
   for (std::size_t i = 0; i < gt->shots.size(); ++i) {
     EXPECT_EQ(gt->shots[i].file, set->shots[i].file);
     EXPECT_EQ(gt->shots[i].axes.pan_deg, set->shots[i].truth->pan_deg);
-    const rig::CameraPose p =
+    rig::CameraPose p =
         rig::cameraPose(gt->kinematics, gt->shots[i].axes.pan_deg, gt->shots[i].axes.tilt_deg);
+    // The rig has a dolly: the head sits where the rail's true position (its noise too) puts it.
+    ASSERT_TRUE(gt->shots[i].axes.dolly_mm);
+    EXPECT_LT(std::abs(*gt->shots[i].axes.dolly_mm), 0.2);
+    const auto& d = gt->render.at("dolly_direction");
+    p.centre_mm += *gt->shots[i].axes.dolly_mm *
+                   Eigen::Vector3d(d[0].get<double>(), d[1].get<double>(), d[2].get<double>());
     EXPECT_LT((p.centre_mm - gt->shots[i].pose.centre_mm).norm(), 1e-12);
     EXPECT_GT(p.centre_mm.norm(), 5.0);  // the 8 mm offset is there
   }
