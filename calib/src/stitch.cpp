@@ -295,35 +295,42 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
   std::vector<std::vector<double>> sizes(n);  ///< keypoint diameters, px
   std::vector<cv::Mat> desc(n);
   // One shot per task (OpenCV runs the nested parallel loops inside SIFT serially): the whole
-  // per-shot work, grey conversion and Gaussian pyramid included, spreads over the threads.
-  cv::parallel_for_(
-      cv::Range(0, static_cast<int>(n)),
-      [&](const cv::Range& range) {
-        auto sift = cv::SIFT::create(opt.max_features, 3, opt.sift_contrast);
-        for (int si = range.start; si < range.end; ++si) {
-          const auto i = static_cast<std::size_t>(si);
-          cv::Mat gray;
-          cv::cvtColor(images[i], gray, cv::COLOR_BGR2GRAY);
-          // Positions in relcam's convention, SIFT's 1/4 px bias corrected (sift_features.h).
-          const detail::SiftKeypoints k = detail::detectSift(*sift, gray);
-          std::vector<int> keep;
-          for (std::size_t j = 0; j < k.px.size(); ++j) {
-            const auto ray = cal.lens.unproject(k.px[j]);
-            if (!ray) continue;
-            kp[i].push_back(k.px[j]);
-            rays[i].push_back(*ray);
-            sizes[i].push_back(k.size[j]);
-            keep.push_back(static_cast<int>(j));
+  // per-shot work, grey conversion and Gaussian pyramid included, spreads over the threads. In
+  // batches of 4 shots a thread, with a stop polled between them on this thread, so that a
+  // SIGTERM waits for one batch (4 shots' SIFT a thread), not for every shot's features.
+  const std::size_t batch = 4 * static_cast<std::size_t>(std::max(1, opt.threads));
+  for (std::size_t b0 = 0; b0 < n; b0 += batch) {
+    if (b0 > 0 && stopped()) return stopError("in the features");
+    const std::size_t b1 = std::min(n, b0 + batch);
+    cv::parallel_for_(
+        cv::Range(static_cast<int>(b0), static_cast<int>(b1)),
+        [&](const cv::Range& range) {
+          auto sift = cv::SIFT::create(opt.max_features, 3, opt.sift_contrast);
+          for (int si = range.start; si < range.end; ++si) {
+            const auto i = static_cast<std::size_t>(si);
+            cv::Mat gray;
+            cv::cvtColor(images[i], gray, cv::COLOR_BGR2GRAY);
+            // Positions in relcam's convention, SIFT's 1/4 px bias corrected (sift_features.h).
+            const detail::SiftKeypoints k = detail::detectSift(*sift, gray);
+            std::vector<int> keep;
+            for (std::size_t j = 0; j < k.px.size(); ++j) {
+              const auto ray = cal.lens.unproject(k.px[j]);
+              if (!ray) continue;
+              kp[i].push_back(k.px[j]);
+              rays[i].push_back(*ray);
+              sizes[i].push_back(k.size[j]);
+              keep.push_back(static_cast<int>(j));
+            }
+            if (!keep.empty()) {
+              desc[i] =
+                  cv::Mat(static_cast<int>(keep.size()), k.descriptors.cols, k.descriptors.type());
+              for (std::size_t j = 0; j < keep.size(); ++j)
+                k.descriptors.row(keep[j]).copyTo(desc[i].row(static_cast<int>(j)));
+            }
           }
-          if (!keep.empty()) {
-            desc[i] =
-                cv::Mat(static_cast<int>(keep.size()), k.descriptors.cols, k.descriptors.type());
-            for (std::size_t j = 0; j < keep.size(); ++j)
-              k.descriptors.row(keep[j]).copyTo(desc[i].row(static_cast<int>(j)));
-          }
-        }
-      },
-      static_cast<double>(n));
+        },
+        static_cast<double>(b1 - b0));
+  }
   for (std::size_t i = 0; i < n; ++i) res.shots[i].keypoints = kp[i].size();
   res.timings.features_s = since(t0);
   std::size_t total_kp = 0;

@@ -246,11 +246,14 @@ TEST(StagedRunner, AStopEndsTheStitchBetweenItsStagesAndItResumes) {
   struct Case {
     std::string name, expect;
     std::function<bool(int polls_in_stitch)> stop;
+    int threads = 2;
   };
-  // Polls in the stitch: after reading (1), features (2), matching (3), then per iteration of
-  // the bundle adjustment.
+  // Polls in the stitch: after reading (1), between batches of the features (4 shots a thread:
+  // none with 2 threads and these 6 shots, one with 1 thread), after the features, after the
+  // matching, then per iteration of the bundle adjustment.
   const std::vector<Case> cases = {
       {"features", "stitch stopped after the features", [](int p) { return p >= 2; }},
+      {"in-features", "stitch stopped in the features", [](int p) { return p >= 2; }, 1},
       {"adjust", "stitch stopped in the bundle adjustment", [](int p) { return p >= 5; }}};
   for (const Case& c : cases) {
     std::vector<std::string> log;
@@ -258,7 +261,7 @@ TEST(StagedRunner, AStopEndsTheStitchBetweenItsStagesAndItResumes) {
     int polls = 0;
     RunOptions o;
     o.out_dir = dir / c.name;
-    o.threads = 2;
+    o.threads = c.threads;
     o.log = [&](std::string_view line) {
       log.emplace_back(line);
       if (line.starts_with("stitch: ")) in_stitch = true;
@@ -282,6 +285,8 @@ TEST(StagedRunner, AStopEndsTheStitchBetweenItsStagesAndItResumes) {
     EXPECT_TRUE(fs::exists(dir / c.name / "panorama.exr")) << c.name;
   }
   EXPECT_TRUE(slurp(dir / "features/panorama.exr") == slurp(dir / "adjust/panorama.exr"));
+  EXPECT_TRUE(slurp(dir / "features/panorama.exr") == slurp(dir / "in-features/panorama.exr"))
+      << "the thread count changed the stitch";
   fs::remove_all(dir);
 }
 
