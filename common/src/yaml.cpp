@@ -309,8 +309,8 @@ Expected<void> MapReader::finish() const {
     for (const auto& k : asked_) known += (known.empty() ? "" : ", ") + k;
     const Mark m = node_->keyMarks()[i];
     return fail(ErrorCode::kParse,
-                fmt::format("{}:{}:{}: unknown key '{}' in {} (known: {})", node_->file(), m.line,
-                            m.column, keys[i], what_, known));
+                fmt::format("{}:{}:{}: unknown key '{}'{} (known: {})", node_->file(), m.line,
+                            m.column, keys[i], what_.empty() ? "" : " in " + what_, known));
   }
   return {};
 }

@@ -14,10 +14,11 @@ namespace relcam::daemon {
 int relcamdMain(int argc, const char* const* argv) {
   CLI::App app{
       "relcamd: the relcam service. Takes job files from the spool under its state directory "
-      "(submit them with `relcam submit`), runs them one at a time with checkpoints, and resumes "
-      "interrupted jobs at start. Runs in the foreground as a systemd Type=notify service "
-      "(config/relcamd.service); SIGHUP re-reads the configuration, SIGTERM stops after the "
-      "current frame."};
+      "(submit them with `relcam submit`), runs them by priority with checkpoints (one capture "
+      "at a time on the rig, a render beside it), and resumes interrupted jobs at start. Runs in "
+      "the foreground as a systemd Type=notify service (config/relcamd.service); SIGHUP re-reads "
+      "the configuration, SIGTERM stops after the current frame, shot or stitch step (the rig "
+      "parked) and exits 0."};
   std::string config, state_dir, output_root, worker;
   std::vector<std::string> input_roots;
   bool exit_when_idle = false, check = false;

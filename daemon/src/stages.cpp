@@ -174,9 +174,13 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
   if (!sum) {
     if (stop_requested.load()) {
       stopped = true;
-      if (o.log)
-        o.log(fmt::format("capture stopped after {} of {} shots (the set is kept)",
-                          got.captured + got.skipped, got.total));
+      if (o.log) {
+        o.log(fmt::format("capture stopped after {} of {} shots (the set is kept; {})",
+                          got.captured + got.skipped, got.total,
+                          !last_park           ? "the head was not moved"
+                          : last_park->empty() ? "the rig is parked"
+                                               : "the head could not be parked"));
+      }
       return {};
     }
     Error e = sum.error();

@@ -151,7 +151,8 @@ class Relcamd {
   }
 
   /// relcam CLI in-process.
-  int cli(std::vector<std::string> args, std::string* out_text = nullptr) {
+  int cli(std::vector<std::string> args, std::string* out_text = nullptr,
+          std::string* err_text = nullptr) {
     std::vector<std::string> all = {"relcam"};
     all.insert(all.end(), args.begin(), args.end());
     all.push_back("--config");
@@ -162,7 +163,8 @@ class Relcamd {
     std::ostringstream out, err;
     const int rc = relcam::cli::runCli(int(argv.size()), argv.data(), in, out, err);
     if (out_text) *out_text = out.str();
-    if (rc != 0) std::cerr << "relcam " << args[0] << ": " << err.str();
+    if (err_text) *err_text = err.str();
+    if (rc != 0 && !err_text) std::cerr << "relcam " << args[0] << ": " << err.str();
     return rc;
   }
   std::string submit(const fs::path& job) {

@@ -202,6 +202,54 @@ TEST_F(RelcamdTest, NotifyProtocolReadyStatusWatchdogStopping) {
   EXPECT_NE(log.find("<6>relcamd: ready"), std::string::npos) << log;
 }
 
+// `relcam submit` validates with the daemon's own roots and limits before it spools: a bad job
+// is refused with exit 2 and its file:line:column, and nothing reaches the spool; a good one
+// lands in new/ as one whole file.
+TEST_F(RelcamdTest, SubmitValidatesFirstAndABadJobNeverReachesTheSpool) {
+  Relcamd d(dir_);
+  auto entries = [&](const char* sub) {
+    std::size_t n = 0;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(d.state() / "spool" / sub, ec)) {
+      (void)e;
+      ++n;
+    }
+    return n;
+  };
+  const std::string good = smallJob("good", 2);
+  auto sub = [&](const std::string& from, const std::string& to) {
+    std::string t = good;
+    t.replace(t.find(from), from.size(), to);
+    return t;
+  };
+  struct Case {
+    std::string name, text, expect;
+  };
+  const std::vector<Case> cases = {
+      {"unknown-key", sub("priority: 0", "priority: 0\nbogus: 1"),
+       ":4:1: unknown key 'bogus' (known: "},
+      {"traversal", sub("panoramas/forest.exr", "../../etc/passwd"), ":4:11: panorama"},
+      {"huge", sub("frames: 2", "frames: 1000000000"), ":10:11: sequence.frames"},
+      {"nan", sub("r_obs: 12}", "r_obs: .nan}"), "render.metric.r_obs"},
+  };
+  for (const Case& c : cases) {
+    const fs::path file = writeJob(c.name, c.text);
+    std::string out, err;
+    EXPECT_EQ(d.cli({"submit", file.string()}, &out, &err), 2) << c.name;
+    EXPECT_NE(err.find(file.string() + ":"), std::string::npos) << c.name << ": " << err;
+    EXPECT_NE(err.find(c.expect), std::string::npos)
+        << c.name << ": '" << c.expect << "' not in " << err;
+    EXPECT_TRUE(out.empty()) << c.name << ": printed an id " << out;
+    EXPECT_EQ(entries("new"), 0u) << c.name;
+    EXPECT_EQ(entries("tmp"), 0u) << c.name;
+  }
+  const std::string id = d.submit(writeJob("good", good));
+  EXPECT_FALSE(id.empty());
+  EXPECT_EQ(entries("new"), 1u);
+  EXPECT_EQ(entries("tmp"), 0u);
+  EXPECT_EQ(slurp(d.state() / "spool/new" / (id + ".yaml")), good);
+}
+
 TEST_F(RelcamdTest, EndToEndSubmitRunDoneWithResultAndLogs) {
   Relcamd d(dir_);
   d.start();
@@ -425,6 +473,71 @@ TEST_F(RelcamdTest, RelcamRunKeepsItsCacheWithinCacheMaxMb) {
   EXPECT_NE(bad->err.find("--cache-max-mb"), std::string::npos) << bad->err;
 }
 
+// Device faults and SIGTERM in a capture, through relcamd: SIGTERM mid-capture parks the head,
+// keeps the shots and exits 0 well within the unit's TimeoutStopSec (30 s); the camera is
+// unplugged for 60 s (of the rig's time) at each start's third shot, which the job waits out
+// (capture.device_wait_s) before and after the restart, and the job completes with every shot.
+TEST_F(RelcamdTest, SigtermInACaptureParksAndDeviceFaultsAreWaitedOutAcrossARestart) {
+  Relcamd d(dir_);
+  std::string text = relcam::test::writeCaptureJob(dir_ / "in", "cap", 2, 256);
+  text.replace(text.find("rig: rig.yaml"), 13, "rig: rig.yaml\n  device_wait_s: 600");
+  text.replace(text.find("plan: full"), 10, "plan: region:-180:180:-25:25");  // a band: 18 shots
+  {
+    std::string rig = slurp(dir_ / "in/rig.yaml");
+    const auto at = rig.find('\n', rig.find("    frame_interval_ms:"));
+    rig.insert(at + 1, "    faults: [{at_capture: 2, fault: unplug, for_s: 60}]\n");
+    std::ofstream(dir_ / "in/rig.yaml") << rig;
+  }
+  std::ofstream(dir_ / "in/cap.yaml") << text;
+  const std::string id = d.submit(dir_ / "in/cap.yaml");
+  const fs::path out = d.state() / "output" / id;
+  auto shotsOnDisk = [&] {
+    auto j = nlohmann::json::parse(slurp(out / "capture/capture.json"), nullptr, false);
+    return j.is_discarded() ? 0 : int(j.value("shots", nlohmann::json::array()).size());
+  };
+  d.start();
+  const auto t0 = Clock::now();
+  while (shotsOnDisk() < 5 && secondsSince(t0) < 120) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  ASSERT_GE(shotsOnDisk(), 5) << slurp(d.log());
+  const auto t_term = Clock::now();
+  ::kill(d.pid(), SIGTERM);
+  ASSERT_EQ(d.wait(30.0), std::optional<int>(0)) << slurp(d.log());
+  const double stop_s = secondsSince(t_term);
+  const int kept = shotsOnDisk();
+  std::cerr << fmt::format(
+      "[relcamd] SIGTERM in the capture: exit 0 after {:.2f} s, {} shots kept\n", stop_s, kept);
+  const auto planned = nlohmann::json::parse(slurp(out / "capture/capture.json"))["plan"]["shots"];
+  ASSERT_GT(planned.size(), 10u);
+  EXPECT_LT(kept, int(planned.size()));
+  std::string log = slurp(d.log());
+  EXPECT_NE(log.find("(the set is kept; the rig is parked)"), std::string::npos) << log;
+  EXPECT_EQ(d.status(id).value("status", ""), "interrupted");
+
+  d.start({"--exit-when-idle"});
+  ASSERT_EQ(d.wait(300.0), std::optional<int>(0)) << slurp(d.log());
+  ASSERT_EQ(d.status(id).value("status", ""), "done") << slurp(d.log());
+  log = slurp(d.log());
+  std::size_t waits = 0, backs = 0;
+  for (std::size_t at = log.find("waiting up to 600 s for the device"); at != std::string::npos;
+       at = log.find("waiting up to 600 s for the device", at + 1)) {
+    ++waits;
+  }
+  for (std::size_t at = log.find("the device is back"); at != std::string::npos;
+       at = log.find("the device is back", at + 1)) {
+    ++backs;
+  }
+  EXPECT_EQ(waits, 2u) << log;  // one in each start
+  EXPECT_EQ(backs, 2u) << log;
+  const auto result =
+      nlohmann::json::parse(slurp(d.state() / "spool/done" / (id + ".result.json")));
+  EXPECT_EQ(result["figures"]["capture"]["shots"].get<std::size_t>(), planned.size())
+      << result.dump();
+  EXPECT_EQ(result["figures"]["capture"]["skipped"].get<int>(), kept) << result.dump();
+  EXPECT_TRUE(fs::exists(out / "panorama.exr"));
+}
+
 TEST_F(RelcamdTest, CancelPriorityAndSigtermResume) {
   Relcamd d(dir_);
   // Queued before the daemon runs: the high-priority job goes first.
@@ -601,9 +714,10 @@ TEST_F(RelcamdTest, SigkillAtSeededPointsLosesNothingAndResumesByteIdentical) {
 }
 
 // A job that captures its panorama on the simulated rig, stitches it and renders, killed with
-// SIGKILL at 20 seeded points spread over the four stages: each restart resumes the capture at
-// its first missing shot, stitches again if the stitch was cut, and renders from the last
-// frame; every output (images, panorama, frames) equals the uninterrupted run's bytes, and no
+// SIGKILL at 20 seeded points spread over the four stages (capture, stitch, a frame's table,
+// the frame's render and write; counted where the disk says each landed): each restart resumes the
+// capture at its first missing shot, stitches again if the stitch was cut, and renders from the
+// last frame; every output (images, panorama, frames) equals the uninterrupted run's bytes, and no
 // partial file ever shows under an output name.
 TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentical) {
   constexpr int kFrames = 60;
@@ -664,13 +778,25 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
     auto j = nlohmann::json::parse(slurp(out / ".checkpoint.json"), nullptr, false);
     return j.is_discarded() ? 0 : j.value("frames_done", 0);
   };
+  // Every frame has its own table (r_obs changes), written to the cache before its frame.
+  auto tablesOnDisk = [&] {
+    int n = 0;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(d.state() / "cache/tables", ec)) {
+      n += e.path().extension() == ".lut" ? 1 : 0;
+    }
+    return n;
+  };
   // Where the job is, from what it left on disk (the status file may lag a kill): the capture
-  // until all 48 shots are recorded, the stitch until the panorama is written, then tables and
-  // frames until the last frame's checkpoint, then the movie.
+  // until all 48 shots are recorded, the stitch until the panorama is written, then, until the
+  // last frame's checkpoint, "table" (the next frame's table is not in the cache yet: the kill
+  // came in the load or the table build) or "frame" (it is: the kill came in the render or the
+  // frame's write, or in the load of a restart that finds the table cached), then the movie.
   auto phaseOnDisk = [&]() -> std::string {
     if (shotsOnDisk() < 48) return "capture";
     if (!fs::exists(out / "panorama.exr")) return "stitch";
-    return framesOnDisk() < kFrames ? "frames" : "movie";
+    if (framesOnDisk() >= kFrames) return "movie";
+    return tablesOnDisk() > framesOnDisk() ? "frame" : "table";
   };
   std::mt19937 rng(20261214);
   std::uniform_int_distribution<int> more_shots(2, 7);
@@ -743,9 +869,11 @@ TEST_F(RelcamdTest, SigkillAcrossCaptureStitchTablesAndFramesResumesByteIdentica
   for (const auto& [s, n] : stages) seen += fmt::format(" {}:{}", s, n);
   std::cerr << fmt::format("[relcamd] {} kills (reference run {:.1f} s); where they landed:{}\n",
                            kills, ref_s, seen);
+  EXPECT_EQ(kills, 20) << "the job finished before its 20 kills";
   EXPECT_GE(stages["capture"], 6);
   EXPECT_GE(stages["stitch"], 2);
-  EXPECT_GE(stages["frames"], 4);
+  EXPECT_GE(stages["table"], 2);
+  EXPECT_GE(stages["frame"], 2);
   if (!finished) {
     d.start({"--exit-when-idle"});
     ASSERT_EQ(d.wait(600.0), std::optional<int>(0)) << slurp(d.log());
