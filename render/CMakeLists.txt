@@ -37,6 +37,7 @@ add_library(relcam_render
   src/pipeline.cpp
   src/keyframes.cpp
   src/movie.cpp
+  src/validity.cpp
   src/visibility.cpp
 )
 add_library(relcam::render ALIAS relcam_render)

@@ -18,6 +18,7 @@
 #include "relcam/daemon/job.h"
 #include "relcam/render/image.h"
 #include "relcam/render/keyframes.h"
+#include "relcam/render/validity.h"
 #include "relcam/render/visibility.h"
 #include "relcam/rig/capture_plan.h"
 #include "relcam/rig/rig_config.h"
@@ -74,6 +75,21 @@ CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
       ->check(CLI::Range(64, 8192));
   p->add_option("--rig", o.rig,
                 "rig config (YAML) for the capture-time model: axis speeds and settle time");
+  p->add_option("--scene-depth-m", o.scene_depth_m,
+                "distance of the nearest scene object, metres: estimate the parallax the "
+                "image-based approximation makes there (render/validity.h)")
+      ->check(CLI::PositiveNumber);
+  p->add_option("--centre-offset-mm", o.centre_offset_mm,
+                "with --scene-depth-m: the capture's optical centre from the head's rotation "
+                "centre, mm (what calibration left)")
+      ->check(CLI::NonNegativeNumber);
+  p->add_option("--unit-m", o.unit_m,
+                "with --scene-depth-m: the metric's unit of length (M, or the warp's R units) "
+                "in metres; without it the curved region's parallax is not estimated")
+      ->check(CLI::NonNegativeNumber);
+  p->add_option("--max-parallax-px", o.max_parallax_px,
+                "with --scene-depth-m: warn above this parallax, output pixels (1)")
+      ->check(CLI::PositiveNumber);
   p->add_flag("--json", o.json, "machine-readable output");
   p->add_option("--mask-png", o.mask_png, "write the mask as a PNG (white: needed)");
   p->add_option("--plan-json", o.plan_json, "write the capture plan (with its mask) as JSON");
@@ -164,6 +180,17 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
       return 1;
     }
   }
+  std::optional<render::ParallaxEstimate> parallax;
+  if (o.scene_depth_m > 0) {
+    render::ParallaxInputs in;
+    in.scene_depth_m = o.scene_depth_m;
+    in.centre_offset_mm = o.centre_offset_mm;
+    in.unit_m = o.unit_m;
+    in.max_parallax_px = o.max_parallax_px;
+    auto e = render::estimateParallax(*frames, *vis, in);
+    if (!e) return usage(e.error());
+    parallax = *e;
+  }
   const int w = vis->recommended_width;
   if (o.json) {
     nlohmann::json j = vis->summaryJson();
@@ -181,6 +208,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     j["lens"] = {
         {"hfov_deg", o.lens_hfov_deg}, {"vfov_deg", o.lens_vfov_deg}, {"overlap", o.overlap}};
     j["panorama"] = {{"width", w}, {"height", w / 2}};
+    if (parallax) j["parallax"] = parallax->toJson();
     out << j.dump(2) << "\n";
     return 0;
   }
@@ -201,6 +229,11 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
              "pitch {:.1f} deg)\n",
              w, w / 2, vis->width_clamped ? " (clamped)" : "", vis->max_magnification,
              radToDeg(at.yaw), radToDeg(at.pitch));
+  if (parallax) {
+    fmt::print(out, "parallax:  {:.3g} px in all, {} the {} px budget\n", parallax->totalPx(),
+               parallax->exceeds() ? "over" : "within", o.max_parallax_px);
+    for (const auto& line : parallax->describe()) fmt::print(out, "           {}\n", line);
+  }
   return 0;
 }
 

@@ -20,6 +20,8 @@ struct PlanOptions {
   double margin_deg = 0.5;
   int mask_width = 1440;
   bool json = false;
+  // Validity of the image-based approximation (render/validity.h): with a scene depth.
+  double scene_depth_m = 0.0, centre_offset_mm = 0.0, unit_m = 0.0, max_parallax_px = 1.0;
 };
 
 /// Adds the `plan` subcommand with its options bound to `o`.

@@ -501,6 +501,29 @@ Expected<void> parseCapture(const Node& n, Job& job, const Roots& roots, const J
   return {};
 }
 
+Expected<void> parseValidity(const Node& n, Job& job) {
+  RELCAM_TRY(f, Fields::of(n, "validity"));
+  ValidityCheck v;
+  v.given = true;
+  RELCAM_TRY(depth, f.maybeNumber("scene_depth_m", 1e-3, 1e12));
+  v.scene_depth_m = depth;
+  RELCAM_TRY(offset, f.maybeNumber("centre_offset_mm", 0.0, 1e4));
+  v.centre_offset_mm = offset;
+  RELCAM_TRY(unit, f.number("unit_m", 0.0, 0.0, 1e15));
+  v.unit_m = unit;
+  RELCAM_TRY(max_px, f.number("max_parallax_px", 1.0, 1e-3, 1e6));
+  v.max_parallax_px = max_px;
+  RELCAM_TRY(strict, f.boolean("strict", false));
+  v.strict = strict;
+  if (auto ok = f.finish(); !ok) return std::unexpected(ok.error());
+  if (!v.scene_depth_m && !job.stitch) {
+    return std::unexpected(at(n, "validity.scene_depth_m",
+                              "needed: only a stitched panorama estimates the scene's depth"));
+  }
+  job.validity = v;
+  return {};
+}
+
 Expected<void> parseStitch(const Node& n, Job& job, const Roots& roots, const JobLimits& limits) {
   RELCAM_TRY(f, Fields::of(n, "stitch"));
   StitchStage st;
@@ -666,6 +689,9 @@ Expected<Job> parseJob(std::string_view text, const std::string& file_name, cons
   if (const Node* o = f.optional("outputs")) {
     if (auto ok = parseOutputs(*o, job); !ok) return std::unexpected(ok.error());
   }
+  if (const Node* v = f.optional("validity")) {
+    if (auto ok = parseValidity(*v, job); !ok) return std::unexpected(ok.error());
+  }
   if (auto ok = f.finish(); !ok) return std::unexpected(ok.error());
 
   // Bounds over the whole job.
@@ -776,6 +802,14 @@ std::string describeJob(const Job& job) {
   }
   for (const auto& key : job.dolly_keys) k["dolly_mm"].push_back({key.t, key.value});
   j["keyframes"] = k;
+  if (job.validity.given) {
+    const ValidityCheck& v = job.validity;
+    j["validity"] = {{"scene_depth_m", v.scene_depth_m ? *v.scene_depth_m : 0.0},
+                     {"centre_offset_mm", v.centre_offset_mm ? *v.centre_offset_mm : -1.0},
+                     {"unit_m", v.unit_m},
+                     {"max_parallax_px", v.max_parallax_px},
+                     {"strict", v.strict}};
+  }
   j["outputs"] = {{"png", job.outputs.png},
                   {"exr", job.outputs.exr},
                   {"movie", job.outputs.movie},

@@ -10,9 +10,13 @@
 #include <optional>
 #include <vector>
 
+#include "relcam/calib/calibration_file.h"
 #include "relcam/common/atomic_file.h"
 #include "relcam/common/sphere.h"
 #include "relcam/render/movie.h"
+#include "relcam/render/validity.h"
+#include "relcam/render/visibility.h"
+#include "relcam/rig/kinematics.h"
 #include "stages.h"
 
 namespace relcam::daemon {
@@ -201,6 +205,7 @@ nlohmann::json RunResult::toJson() const {
     j["stitch"]["from_cache"] = panorama_from_cache;
     j["stitch"]["stitch_ms"] = stitch_ms;
   }
+  if (!validity.is_null()) j["validity"] = validity;
   return j;
 }
 
@@ -295,6 +300,101 @@ Expected<RangeResult> renderFrameRange(const Job& job, int begin, int end, const
   return res;
 }
 
+namespace {
+
+/// The calibrated optical centre's largest distance from the head's rotation centre over the
+/// head's range (mm): what the blend, which warps every shot as if from the rotation centre,
+/// leaves as parallax for a near object.
+Expected<double> calibratedCentreOffsetMm(const fs::path& calibration) {
+  auto cal = calib::readCalibration(calibration);
+  if (!cal) return std::unexpected(cal.error());
+  double m = 0.0;
+  for (int pan = -180; pan < 180; pan += 30) {
+    for (int tilt = -90; tilt <= 90; tilt += 15) {
+      m = std::max(m, rig::cameraPose(cal->kinematics, double(pan), double(tilt)).centre_mm.norm());
+    }
+  }
+  return m;
+}
+
+/// The validity check of the image-based approximation (render/validity.h) for the job's
+/// frames: null when there is no scene depth. Up to 8 frames, evenly over the sequence, each at
+/// most 320 pixels wide (the same fields of view; the pixel figures scaled back up).
+Expected<nlohmann::json> checkValidity(const Job& job, const nlohmann::json& stitch,
+                                       const std::function<void(std::string_view)>& log) {
+  const ValidityCheck& v = job.validity;
+  render::ParallaxInputs in;
+  in.unit_m = v.unit_m;
+  in.max_parallax_px = v.max_parallax_px;
+  const double stitched_depth = stitch.is_object() ? stitch.value("nearest_feature_m", 0.0) : 0.0;
+  in.scene_depth_m = v.scene_depth_m ? *v.scene_depth_m : stitched_depth;
+  if (!(in.scene_depth_m > 0)) return nlohmann::json();
+  const std::string depth_from = v.scene_depth_m ? "the job" : "the stitch's nearest feature";
+  std::string offset_from = "the job";
+  if (v.centre_offset_mm) {
+    in.centre_offset_mm = *v.centre_offset_mm;
+  } else if (job.stitch) {
+    auto c = calibratedCentreOffsetMm(job.stitch->calibration);
+    if (!c) return std::unexpected(c.error());
+    in.centre_offset_mm = *c;
+    offset_from = "the calibration";
+  } else {
+    offset_from = "none given";
+  }
+  const int n = std::min(job.frames, 8);
+  std::vector<render::FrameRenderer::Frame> frames;
+  double scale = 1.0;
+  for (int i = 0; i < n; ++i) {
+    const int k = n > 1 ? int(std::lround(double(i) * (job.frames - 1) / (n - 1))) : 0;
+    auto f = job.frameAt(k);
+    if (!f) return std::unexpected(f.error());
+    auto& cam = f->settings.camera;
+    if (cam.width > 320) {
+      scale = double(cam.width) / 320.0;
+      cam.height = std::max(2, int(std::lround(cam.height / scale)));
+      cam.width = 320;
+    }
+    frames.push_back(std::move(*f));
+  }
+  auto vis = render::computeVisibility(frames);
+  if (!vis) return std::unexpected(vis.error());
+  auto e = render::estimateParallax(frames, *vis, in);
+  if (!e) return std::unexpected(e.error());
+  e->scaleOutput(scale);
+  nlohmann::json j = e->toJson();
+  j["scene_depth_from"] = depth_from;
+  j["centre_offset_from"] = offset_from;
+  j["frames_checked"] = n;
+  const auto lines = e->describe();
+  if (e->exceeds()) {
+    nlohmann::json w = nlohmann::json::array();
+    const std::string head = fmt::format(
+        "validity: the image-based approximation is off by up to {:.3g} px, over "
+        "the {:.3g} px budget (scene depth {:.3g} m from {})",
+        e->totalPx(), in.max_parallax_px, in.scene_depth_m, depth_from);
+    if (v.strict) {
+      std::string msg = head;
+      for (const auto& l : lines) msg += "; " + l;
+      return fail(ErrorCode::kInvalidArgument, msg + " (validity.strict: the job is refused)");
+    }
+    log(head);
+    w.push_back(head);
+    for (const auto& l : lines) {
+      log(fmt::format("validity:   {}", l));
+      w.push_back(l);
+    }
+    j["warnings"] = w;
+  } else {
+    log(
+        fmt::format("validity: within the {:.3g} px budget ({:.3g} px; scene depth {:.3g} m from "
+                    "{})",
+                    in.max_parallax_px, e->totalPx(), in.scene_depth_m, depth_from));
+  }
+  return j;
+}
+
+}  // namespace
+
 Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
   const auto t_start = Clock::now();
   RunResult res;
@@ -368,6 +468,14 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
     const std::size_t i = job.stopAt(k, stops_mm);
     return FrameStop{stops[i].stop, stops_mm[i], job.dollyAt(k, stops_mm)};
   };
+
+  // Near objects against the image-based approximation: a warning in the result, or (strict)
+  // the job refused before any frame.
+  if (job.validity.given || staged) {
+    auto v = checkValidity(job, res.stitch, log);
+    if (!v) return std::unexpected(v.error());
+    res.validity = std::move(*v);
+  }
 
   // The checkpoint: resume only a run of this very job on this very panorama (every stop's).
   report("load", 0, 0.0);

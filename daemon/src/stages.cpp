@@ -316,6 +316,7 @@ nlohmann::json stitchSummary(const calib::StitchResult& r) {
           {"shots_placed_by_features", by_features},
           {"coverage_percent", 100.0 * r.coverage},
           {"residual_rms_px", r.rms_px},
+          {"nearest_feature_m", r.nearest_feature_m},
           {"width", r.panorama.width},
           {"height", r.panorama.height},
           {"diagnostics", r.diagnostics}};
@@ -488,7 +489,7 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
     st.stitch = st.stops.front().stitch;
   } else {
     nlohmann::json stops = nlohmann::json::array();
-    double coverage = 100.0, rms = 0.0;
+    double coverage = 100.0, rms = 0.0, nearest = 0.0;
     std::size_t shots = 0;
     for (const auto& p : st.stops) {
       nlohmann::json e = p.stitch;
@@ -497,12 +498,15 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
       e["panorama"] = p.panorama;
       coverage = std::min(coverage, p.stitch.value("coverage_percent", 0.0));
       rms = std::max(rms, p.stitch.value("residual_rms_px", 0.0));
+      const double d = p.stitch.value("nearest_feature_m", 0.0);
+      if (d > 0 && (nearest == 0 || d < nearest)) nearest = d;
       shots += p.stitch.value("shots", std::size_t(0));
       stops.push_back(std::move(e));
     }
     st.stitch = {{"shots", shots},
                  {"coverage_percent", coverage},
                  {"residual_rms_px", rms},
+                 {"nearest_feature_m", nearest},
                  {"stops", std::move(stops)}};
   }
   st.completed = true;

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -131,6 +132,70 @@ TEST_F(RunnerTest, CheckpointOfAnotherJobOrAMissingFrameRestartsThere) {
   ASSERT_TRUE(r2);
   EXPECT_EQ(r2->resumed_from, 2);
   EXPECT_TRUE(fs::exists(dir_ / "a" / frameFileName(2, "exr")));
+}
+
+// The validity check (docs/jobs.md "Validity"): with a stated scene depth, a near scene seen
+// from an offset optical centre warns in the result with its numbers; strict refuses the job
+// before any frame; a far scene passes. A bad section gets its file:line:column.
+TEST_F(RunnerTest, ValidityWarnsOrRefusesANearScene) {
+  auto withValidity = [&](const std::string& v) {
+    return parseJob(std::string(kJob) + "validity: " + v + "\n", "validity.yaml", Roots{},
+                    JobLimits{});
+  };
+  struct Bad {
+    std::string section, expect;
+  };
+  for (const Bad& b : std::vector<Bad>{
+           {"{scene_depth_m: 0}", "validity.yaml:14:27: validity.scene_depth_m: 0 is outside"},
+           {"{scene_depth_m: -1}", "validity.scene_depth_m: -1 is outside"},
+           {"{scene_depth_m: .nan}", "validity.scene_depth_m: expected a finite number"},
+           {"{scene_depth_m: 2, strict: maybe}", "validity.strict: expected true or false"},
+           {"{scene_depth_m: 2, depth: 3}", "unknown key 'depth' in validity"},
+           {"{centre_offset_mm: 3}", "only a stitched panorama estimates the scene's depth"},
+       }) {
+    auto j = withValidity(b.section);
+    ASSERT_FALSE(j) << b.section;
+    EXPECT_NE(j.error().describe().find(b.expect), std::string::npos)
+        << b.section << ": " << j.error().describe();
+  }
+  // 8 mm at 0.5 m: 16 mrad, many output pixels; the unit of length makes the hole's own part.
+  auto near = withValidity("{scene_depth_m: 0.5, centre_offset_mm: 8, unit_m: 0.01}");
+  ASSERT_TRUE(near) << near.error().describe();
+  EXPECT_NE(jobHash(*near), jobHash(job_)) << "the check is part of the job";
+  std::vector<std::string> log;
+  RunOptions o = options("near");
+  o.log = [&](std::string_view l) { log.emplace_back(l); };
+  auto r = runJob(*near, o);
+  ASSERT_TRUE(r) << r.error().describe();
+  ASSERT_TRUE(r->completed);
+  const nlohmann::json v = r->toJson()["validity"];
+  ASSERT_TRUE(v.is_object()) << r->toJson().dump();
+  EXPECT_TRUE(v["exceeds"].get<bool>());
+  EXPECT_NEAR(v["rig_deg"].get<double>(), radToDeg(std::atan(0.016)), 1e-9);
+  EXPECT_GT(v["curved_px"].get<double>(), 0.0);
+  EXPECT_GT(v["asymptote_offset"].get<double>(), 0.0);
+  EXPECT_EQ(v["frames_checked"].get<int>(), 6);
+  ASSERT_EQ(v["warnings"].size(), 3u);
+  EXPECT_TRUE(std::any_of(log.begin(), log.end(), [](const std::string& l) {
+    return l.starts_with("validity: the image-based approximation is off by up to");
+  }));
+  // Strict: refused before the first frame, with the numbers.
+  auto strict = withValidity("{scene_depth_m: 0.5, centre_offset_mm: 8, strict: true}");
+  ASSERT_TRUE(strict);
+  auto refused = runJob(*strict, options("strict"));
+  ASSERT_FALSE(refused);
+  EXPECT_NE(refused.error().message.find("validity.strict: the job is refused"), std::string::npos)
+      << refused.error().message;
+  EXPECT_NE(refused.error().message.find("8 mm optical-centre offset at 0.5 m"), std::string::npos)
+      << refused.error().message;
+  EXPECT_FALSE(fs::exists(dir_ / "strict" / frameFileName(0, "png")));
+  // Far: 8 mm at 10 km is nothing.
+  auto far = withValidity("{scene_depth_m: 10000, centre_offset_mm: 8, strict: true}");
+  ASSERT_TRUE(far);
+  auto passed = runJob(*far, options("far"));
+  ASSERT_TRUE(passed) << passed.error().describe();
+  EXPECT_FALSE(passed->toJson()["validity"]["exceeds"].get<bool>());
+  EXPECT_FALSE(passed->toJson()["validity"].contains("warnings"));
 }
 
 TEST_F(RunnerTest, CorruptTableInTheCacheIsRebuilt) {

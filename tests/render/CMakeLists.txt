@@ -24,6 +24,11 @@ relcam_add_test(relcam_movie_test LABELS unit
 relcam_add_test(relcam_visibility_test LABELS unit
   SOURCES visibility_test.cpp LIBS relcam::render relcam::rig)
 
+# Validity of the image-based approximation: ray asymptotes against an independent orbit
+# integration, the rig's parallax against the scene camera.
+relcam_add_test(relcam_validity_test LABELS unit
+  SOURCES validity_test.cpp LIBS relcam::render relcam::rig)
+
 # The EGL device backend: the platform rule, and (with Mesa's software EGL device) the same
 # frames through EGL and OSMesa.
 relcam_add_test(relcam_gl_egl_test LABELS integration

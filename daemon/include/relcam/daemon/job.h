@@ -59,6 +59,17 @@ struct StitchStage {
   int bands = 5;                      ///< multiband levels
 };
 
+/// The check of the image-based approximation (docs/jobs.md "Validity"; render/validity.h):
+/// the parallax a near scene makes, from the curved region and the rig's optical centre.
+struct ValidityCheck {
+  bool given = false;                      ///< the job has a validity section
+  std::optional<double> scene_depth_m;     ///< nearest scene object; default: the stitch's estimate
+  std::optional<double> centre_offset_mm;  ///< default: the calibration's (stitched jobs), else 0
+  double unit_m = 0.0;                     ///< the metric's unit of length in metres; 0: unknown
+  double max_parallax_px = 1.0;            ///< warn above (fail with strict)
+  bool strict = false;
+};
+
 struct Job {
   int version = kJobSchemaVersion;
   std::string name;  ///< [A-Za-z0-9._-]{1,64}; the file name's stem by default
@@ -82,6 +93,7 @@ struct Job {
   int frames = 1;
   double fps = 30.0;
   JobOutputs outputs;
+  ValidityCheck validity;
   render::Backend backend = render::Backend::kGl;
   int reference_samples = 4;  ///< cpu backend: N x N per pixel
 

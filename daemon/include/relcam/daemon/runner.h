@@ -73,6 +73,9 @@ struct RunResult {
   bool stitched_now = false;
   bool panorama_from_cache = false;  ///< the stitch was found in RunOptions::panorama_cache
   nlohmann::json stitch;
+  /// The image-based approximation's parallax estimate (docs/jobs.md "Validity"), null when the
+  /// job has no scene depth (none stated, no stitch estimate).
+  nlohmann::json validity;
   [[nodiscard]] nlohmann::json toJson() const;
 };
 
