@@ -187,7 +187,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     in.centre_offset_mm = o.centre_offset_mm;
     in.unit_m = o.unit_m;
     in.max_parallax_px = o.max_parallax_px;
-    auto e = render::estimateParallax(*frames, *vis, in);
+    auto e = render::estimateParallax(*frames, in);
     if (!e) return usage(e.error());
     parallax = *e;
   }

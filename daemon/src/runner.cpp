@@ -15,7 +15,6 @@
 #include "relcam/common/sphere.h"
 #include "relcam/render/movie.h"
 #include "relcam/render/validity.h"
-#include "relcam/render/visibility.h"
 #include "relcam/rig/kinematics.h"
 #include "stages.h"
 
@@ -318,8 +317,7 @@ Expected<double> calibratedCentreOffsetMm(const fs::path& calibration) {
 }
 
 /// The validity check of the image-based approximation (render/validity.h) for the job's
-/// frames: null when there is no scene depth. Up to 8 frames, evenly over the sequence, each at
-/// most 320 pixels wide (the same fields of view; the pixel figures scaled back up).
+/// frames: null when there is no scene depth. Up to 8 frames, evenly over the sequence.
 Expected<nlohmann::json> checkValidity(const Job& job, const nlohmann::json& stitch,
                                        const std::function<void(std::string_view)>& log) {
   const ValidityCheck& v = job.validity;
@@ -341,37 +339,29 @@ Expected<nlohmann::json> checkValidity(const Job& job, const nlohmann::json& sti
   } else {
     offset_from = "none given";
   }
+  const auto t0 = Clock::now();
   const int n = std::min(job.frames, 8);
   std::vector<render::FrameRenderer::Frame> frames;
-  double scale = 1.0;
   for (int i = 0; i < n; ++i) {
     const int k = n > 1 ? int(std::lround(double(i) * (job.frames - 1) / (n - 1))) : 0;
     auto f = job.frameAt(k);
     if (!f) return std::unexpected(f.error());
-    auto& cam = f->settings.camera;
-    if (cam.width > 320) {
-      scale = double(cam.width) / 320.0;
-      cam.height = std::max(2, int(std::lround(cam.height / scale)));
-      cam.width = 320;
-    }
     frames.push_back(std::move(*f));
   }
-  auto vis = render::computeVisibility(frames);
-  if (!vis) return std::unexpected(vis.error());
-  auto e = render::estimateParallax(frames, *vis, in);
+  auto e = render::estimateParallax(frames, in);
   if (!e) return std::unexpected(e.error());
-  e->scaleOutput(scale);
   nlohmann::json j = e->toJson();
   j["scene_depth_from"] = depth_from;
   j["centre_offset_from"] = offset_from;
   j["frames_checked"] = n;
+  j["ms"] = msSince(t0);
   const auto lines = e->describe();
   if (e->exceeds()) {
     nlohmann::json w = nlohmann::json::array();
     const std::string head = fmt::format(
         "validity: the image-based approximation is off by up to {:.3g} px, over "
-        "the {:.3g} px budget (scene depth {:.3g} m from {})",
-        e->totalPx(), in.max_parallax_px, in.scene_depth_m, depth_from);
+        "the {:.3g} px budget (scene depth {:.3g} m from {}; checked in {:.0f} ms)",
+        e->totalPx(), in.max_parallax_px, in.scene_depth_m, depth_from, msSince(t0));
     if (v.strict) {
       std::string msg = head;
       for (const auto& l : lines) msg += "; " + l;
@@ -387,8 +377,8 @@ Expected<nlohmann::json> checkValidity(const Job& job, const nlohmann::json& sti
   } else {
     log(
         fmt::format("validity: within the {:.3g} px budget ({:.3g} px; scene depth {:.3g} m from "
-                    "{})",
-                    in.max_parallax_px, e->totalPx(), in.scene_depth_m, depth_from));
+                    "{}; checked in {:.0f} ms)",
+                    in.max_parallax_px, e->totalPx(), in.scene_depth_m, depth_from, msSince(t0)));
   }
   return j;
 }

@@ -2,9 +2,11 @@
 
 #include <fmt/format.h>
 
+#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "relcam/physics/aberration.h"
 
@@ -15,14 +17,18 @@ namespace {
 /// Viewing angles sampled per frame: a grid over the image, its border included.
 constexpr int kSamplesX = 48, kSamplesY = 27;
 
-double largestFiniteMagnification(const Visibility& vis, bool& caustic) {
-  caustic = !std::isfinite(vis.max_magnification);
-  if (!caustic) return vis.max_magnification;
-  double m = 0.0;
-  for (double c : vis.magnification) {
-    if (std::isfinite(c)) m = std::max(m, c);
-  }
-  return m;
+/// Output pixels per source radian at pixel (x, y): 1 / the smaller singular value of the map's
+/// Jacobian, by differences one pixel across; nullopt unless all three rays escaped.
+std::optional<double> pixelMagnification(const FrameMap& fm, double x, double y,
+                                         const SourceSample& s0) {
+  const SourceSample sx = fm.at(x + 1.0, y), sy = fm.at(x, y + 1.0);
+  if (!sx.escaped() || !sy.escaped()) return std::nullopt;
+  const Vec3 t1 = anyPerpendicular(s0.direction), t2 = s0.direction.cross(t1);
+  const Vec3 ex = sx.direction - s0.direction, ey = sy.direction - s0.direction;
+  Eigen::Matrix2d j;
+  j << ex.dot(t1), ey.dot(t1), ex.dot(t2), ey.dot(t2);
+  const Eigen::Vector2d sv = Eigen::JacobiSVD<Eigen::Matrix2d>(j).singularValues();
+  return sv(1) > 1e-300 ? 1.0 / sv(1) : std::numeric_limits<double>::infinity();
 }
 
 }  // namespace
@@ -49,7 +55,7 @@ double asymptoteOffset(const physics::MetricParams& p, double theta_obs, double 
 }
 
 Expected<ParallaxEstimate> estimateParallax(const std::vector<FrameRenderer::Frame>& frames,
-                                            const Visibility& vis, const ParallaxInputs& in) {
+                                            const ParallaxInputs& in) {
   if (!(in.scene_depth_m > 0.0) || !std::isfinite(in.scene_depth_m)) {
     return fail(ErrorCode::kInvalidArgument,
                 fmt::format("scene depth {} m: must be a positive distance", in.scene_depth_m));
@@ -61,25 +67,29 @@ Expected<ParallaxEstimate> estimateParallax(const std::vector<FrameRenderer::Fra
   }
   ParallaxEstimate e;
   e.inputs = in;
-  e.magnification = largestFiniteMagnification(vis, e.caustic);
-  e.rig_rad = std::atan(in.centre_offset_mm * 1e-3 / in.scene_depth_m);
-  e.rig_px = e.rig_rad * e.magnification;
-
   e.flat = true;
+  std::vector<double> mags;
   for (const auto& frame : frames) {
-    if (frame.view.metric.kind == physics::MetricKind::kMinkowski) continue;  // s = 0
-    e.flat = false;
     auto fm = FrameMap::make(frame);
     if (!fm) return std::unexpected(fm.error());
     const OutputCamera& cam = frame.settings.camera;
+    const bool flat = frame.view.metric.kind == physics::MetricKind::kMinkowski;  // s = 0
+    e.flat = e.flat && flat;
     std::vector<double> theta;
-    theta.reserve(std::size_t(kSamplesX + 1) * std::size_t(kSamplesY + 1));
     for (int j = 0; j <= kSamplesY; ++j) {
       for (int i = 0; i <= kSamplesX; ++i) {
-        const double x = cam.width * double(i) / kSamplesX, y = cam.height * double(j) / kSamplesY;
-        if (auto c = fm->cosine(x, y)) theta.push_back(std::acos(*c));
+        // Pixel centres from the first to the last, so the differences stay inside the image.
+        const double x = 0.5 + (cam.width - 2.0) * double(i) / kSamplesX;
+        const double y = 0.5 + (cam.height - 2.0) * double(j) / kSamplesY;
+        const SourceSample s0 = fm->at(x, y);
+        if (!s0.escaped()) continue;
+        if (auto m = pixelMagnification(*fm, x, y, s0)) mags.push_back(*m);
+        if (!flat) {
+          if (auto c = fm->cosine(x, y)) theta.push_back(std::acos(*c));
+        }
       }
     }
+    if (flat) continue;
     auto map = physics::makeAberrationMap(frame.view.metric, frame.method);
     if (!map) return std::unexpected(map.error());
     std::vector<physics::RayResult> rays(theta.size());
@@ -93,6 +103,14 @@ Expected<ParallaxEstimate> estimateParallax(const std::vector<FrameRenderer::Fra
       }
     }
   }
+  e.pixels = mags.size();
+  if (!mags.empty()) {
+    std::sort(mags.begin(), mags.end());
+    e.magnification = mags[std::min(mags.size() - 1, std::size_t(0.95 * double(mags.size())))];
+    e.magnification_max = mags.back();
+  }
+  e.rig_rad = std::atan(in.centre_offset_mm * 1e-3 / in.scene_depth_m);
+  e.rig_px = e.rig_rad * e.magnification;
   e.curved_known = in.unit_m > 0.0 || e.flat;
   if (e.curved_known) {
     e.curved_rad = std::atan(e.asymptote_offset * in.unit_m / in.scene_depth_m);
@@ -115,10 +133,11 @@ double rigParallaxPxAt(const Visibility& vis, const Vec3& source_direction,
 std::vector<std::string> ParallaxEstimate::describe() const {
   std::vector<std::string> out;
   out.push_back(fmt::format(
-      "rig: {:.3g} px ({:.3g} mm optical-centre offset at {:.3g} m: {:.3g} deg, through up to "
-      "{:.0f} output px per source radian{})",
+      "rig: {:.3g} px ({:.3g} mm optical-centre offset at {:.3g} m: {:.3g} deg, through {:.0f} "
+      "output px per source radian, 95 % of the pixels; the largest, {:.3g}, would make "
+      "{:.3g} px)",
       rig_px, inputs.centre_offset_mm, inputs.scene_depth_m, radToDeg(rig_rad), magnification,
-      caustic ? "; unbounded at a caustic, left out" : ""));
+      magnification_max, rig_rad * magnification_max));
   if (flat) {
     out.push_back(
         "curved region: none (flat space: a boost bends no ray's line away from the "
@@ -143,7 +162,8 @@ nlohmann::json ParallaxEstimate::toJson() const {
                       {"centre_offset_mm", inputs.centre_offset_mm},
                       {"max_parallax_px", inputs.max_parallax_px},
                       {"magnification_px_per_rad", magnification},
-                      {"caustic", caustic},
+                      {"magnification_max_px_per_rad", magnification_max},
+                      {"pixels", pixels},
                       {"rig_deg", radToDeg(rig_rad)},
                       {"rig_px", rig_px},
                       {"asymptote_offset", asymptote_offset},

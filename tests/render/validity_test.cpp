@@ -111,22 +111,21 @@ TEST(Validity, EstimateScalesWithDepthAndNamesItsNumbers) {
   MetricParams m = MetricParams::schwarzschild(10);
   // The axis points from the hole to the observer: looking along it, the hole is behind.
   const std::vector<FrameRenderer::Frame> frames{view(m, 0, 160, 90, 90)};
-  auto vis = computeVisibility(frames);
-  ASSERT_TRUE(vis) << vis.error().describe();
   ParallaxInputs in;
   in.scene_depth_m = 1000.0;
   in.centre_offset_mm = 2.0;
   in.unit_m = 1.0;
-  auto near = estimateParallax(frames, *vis, in);
+  auto near = estimateParallax(frames, in);
   ASSERT_TRUE(near) << near.error().describe();
   in.scene_depth_m = 2000.0;
-  auto far = estimateParallax(frames, *vis, in);
+  auto far = estimateParallax(frames, in);
   ASSERT_TRUE(far);
   // Looking away from the hole the rays bend little: their lines pass 0.22 M from the observer
   // (measured; the orbit test above checks the geometry).
   EXPECT_GT(near->asymptote_offset, 0.1);
   EXPECT_LT(near->asymptote_offset, 1.0);
-  EXPECT_FALSE(near->caustic);
+  EXPECT_GE(near->magnification_max, near->magnification);
+  EXPECT_GT(near->pixels, 1000u);
   EXPECT_NEAR(near->curved_px / far->curved_px, 2.0, 1e-3);
   EXPECT_NEAR(near->rig_px / far->rig_px, 2.0, 1e-3);
   EXPECT_NEAR(near->rig_rad, std::atan(2e-3 / 1000.0), 1e-12);
@@ -138,24 +137,22 @@ TEST(Validity, EstimateScalesWithDepthAndNamesItsNumbers) {
   EXPECT_EQ(near->toJson()["exceeds"].get<bool>(), near->totalPx() > 1.0);
   // Without the unit of length the curved region is named, not guessed.
   in.unit_m = 0;
-  auto unknown = estimateParallax(frames, *vis, in);
+  auto unknown = estimateParallax(frames, in);
   ASSERT_TRUE(unknown);
   EXPECT_FALSE(unknown->curved_known);
   EXPECT_EQ(unknown->curved_px, 0.0);
   EXPECT_NE(unknown->describe()[1].find("give the metric's unit of length"), std::string::npos);
   // Flat space: a boost bends no ray's line away from the observer.
   const std::vector<FrameRenderer::Frame> flat{view(MetricParams::minkowski(0.6), 0, 96, 54, 90)};
-  auto fv = computeVisibility(flat);
-  ASSERT_TRUE(fv);
   in.unit_m = 1.0;
-  auto fe = estimateParallax(flat, *fv, in);
+  auto fe = estimateParallax(flat, in);
   ASSERT_TRUE(fe);
   EXPECT_EQ(fe->asymptote_offset, 0.0);
   EXPECT_EQ(fe->curved_px, 0.0);
   EXPECT_TRUE(fe->flat);
   EXPECT_NE(fe->describe()[1].find("curved region: none (flat space"), std::string::npos);
   in.scene_depth_m = 0;
-  EXPECT_FALSE(estimateParallax(frames, *vis, in));
+  EXPECT_FALSE(estimateParallax(frames, in));
 }
 
 // The rig's parallax against the scene camera: a white spot 500 mm ahead, photographed from an
@@ -207,12 +204,12 @@ TEST(Validity, RigParallaxMatchesTheSceneCamerasNearSpot) {
   in.scene_depth_m = 0.5;
   in.centre_offset_mm = 8.0;
   const double predicted_px = rigParallaxPxAt(*vis, Vec3::UnitX(), in);
-  auto whole = estimateParallax(frames, *vis, in);
+  auto whole = estimateParallax(frames, in);
   ASSERT_TRUE(whole);
   std::fprintf(stderr,
-               "[validity] near spot: moved %.3f px, predicted %.3f px (the frame's worst case "
-               "%.3f px, at its corners)\n",
-               measured_px, predicted_px, whole->rig_px);
+               "[validity] near spot: moved %.3f px, predicted %.3f px (the frame's 95th "
+               "percentile %.3f px, its largest %.3f px)\n",
+               measured_px, predicted_px, whole->rig_px, whole->rig_rad * whole->magnification_max);
   EXPECT_GT(measured_px, 5.0);
   EXPECT_NEAR(predicted_px, measured_px, 0.2 * measured_px);
   EXPECT_GE(whole->rig_px, predicted_px);

@@ -27,8 +27,11 @@
 //     centre (what calibration left, or what the stitch could not remove) records an object at
 //     depth D up to atan(offset / D) off.
 // Either angle becomes output pixels through the mapping's magnification (output pixels per
-// source radian, render/visibility.h): the largest over the frames for the job's figure, or the
-// region's for one direction.
+// source radian: 1 / the smaller singular value of the map's Jacobian at a pixel, by differences
+// one pixel across). The job's figure uses the 95th percentile over a grid of every frame's
+// pixels: at a caustic (the rim of a hole's shadow, the Einstein ring) the magnification grows
+// without bound over a vanishing part of the image, so the largest is reported beside it, not
+// used. rigParallaxPxAt takes one direction's region of render/visibility.h instead.
 
 #include <nlohmann/json.hpp>
 #include <string>
@@ -51,10 +54,11 @@ struct ParallaxInputs {
 
 struct ParallaxEstimate {
   ParallaxInputs inputs;
-  /// Output pixels per source radian: the largest finite one over the frames (a caustic, where
-  /// it is unbounded, is left out and `caustic` set).
+  /// Output pixels per source radian over the sampled pixels: the 95th percentile (used) and
+  /// the largest (at a caustic it is unbounded).
   double magnification = 0.0;
-  bool caustic = false;
+  double magnification_max = 0.0;
+  std::size_t pixels = 0;  ///< sampled pixels whose ray escaped
   double rig_rad = 0.0, rig_px = 0.0;
   /// Largest distance between the observer and an escaping ray's asymptote (metric units), and
   /// the viewing angle where it is reached.
@@ -68,6 +72,7 @@ struct ParallaxEstimate {
   /// pixel figures of the full-size frames.
   void scaleOutput(double factor) {
     magnification *= factor;
+    magnification_max *= factor;
     rig_px *= factor;
     curved_px *= factor;
   }
@@ -82,10 +87,9 @@ struct ParallaxEstimate {
 [[nodiscard]] double asymptoteOffset(const physics::MetricParams& p, double theta_obs,
                                      double theta_src);
 
-/// The estimate for a job's frames and their visibility (computeVisibility of the same frames).
+/// The estimate for a job's frames: a 49 x 28 grid of each frame's pixels.
 [[nodiscard]] Expected<ParallaxEstimate> estimateParallax(
-    const std::vector<FrameRenderer::Frame>& frames, const Visibility& vis,
-    const ParallaxInputs& in);
+    const std::vector<FrameRenderer::Frame>& frames, const ParallaxInputs& in);
 
 /// The rig's parallax (b) in output pixels for a scene point in one source direction, through
 /// the magnification of that direction's region (0 where no frame samples it).
