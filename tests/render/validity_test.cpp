@@ -12,6 +12,7 @@
 
 #include "relcam/physics/aberration.h"
 #include "relcam/rig/sim_scene.h"
+#include "view_frame.h"
 
 namespace relcam::render {
 namespace {
@@ -19,15 +20,7 @@ namespace {
 using physics::MetricKind;
 using physics::MetricParams;
 
-FrameRenderer::Frame view(MetricParams m, double look_yaw_deg, int w, int h, double fov) {
-  FrameRenderer::Frame f;
-  f.view.metric = m;
-  f.settings.camera.width = w;
-  f.settings.camera.height = h;
-  f.settings.camera.fov_deg = fov;
-  f.settings.camera.yaw = degToRad(look_yaw_deg);
-  return f;
-}
+using test::view;
 
 struct Orbit {
   bool escaped = false;

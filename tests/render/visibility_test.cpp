@@ -13,6 +13,7 @@
 #include "relcam/render/cpu_renderer.h"
 #include "relcam/render/keyframes.h"
 #include "relcam/rig/capture_plan.h"
+#include "view_frame.h"
 
 namespace relcam::render {
 namespace {
@@ -20,16 +21,7 @@ namespace {
 using physics::MetricKind;
 using physics::MetricParams;
 
-FrameRenderer::Frame view(MetricParams m, double look_yaw_deg, int w = 160, int h = 90,
-                          double fov = 90) {
-  FrameRenderer::Frame f;
-  f.view.metric = m;
-  f.settings.camera.width = w;
-  f.settings.camera.height = h;
-  f.settings.camera.fov_deg = fov;
-  f.settings.camera.yaw = degToRad(look_yaw_deg);
-  return f;
-}
+using test::view;
 
 MetricParams warp(double v) {
   MetricParams p;
