@@ -6,7 +6,9 @@
 
 #include <cmath>
 #include <memory>
+#include <numbers>
 
+#include "relcam/physics/aberration.h"
 #include "relcam/physics/alcubierre.h"
 #include "relcam/physics/kerr.h"
 #include "relcam/physics/minkowski.h"
@@ -137,6 +139,38 @@ TEST(Alcubierre, WallShape) {
     w.shape(r - 1e-6, fb, d);
     w.shape(r, f, fp);
     EXPECT_NEAR(fp, (fa - fb) / 2e-6, 1e-6);
+  }
+}
+
+}  // namespace
+}  // namespace relcam::physics
+
+namespace relcam::physics {
+namespace {
+
+// Kerr's closed form at and beside 90 degrees, where the observer sits at the ray's turning
+// point. The integrand 1 / sqrt(S) met S = 0 at u_o in floating point and tanh-sinh threw
+// (boost::math::evaluation_error, which crashed relcam map and the renderer's worker at
+// theta_obs = pi / 2 for a = 0.9 and r_obs = 8.47). Within 1e-5 rad of 90 deg, S(u_o), a
+// difference of O(1) terms, also cost up to 2.4e-8 rad. It now agrees with the reduced ODE to
+// 1e-13 there (measured), on both sides.
+TEST(Kerr, ClosedFormAtTheTurningPointMatchesTheOde) {
+  const double half = std::numbers::pi / 2;
+  for (const double r : {10.0, 8.474576271186441, 6.525423728813559, 5.0, 3.5}) {
+    KerrQuadrature q(0.9, r);
+    auto ode = makeAberrationMap(MetricParams::kerr(0.9, r), MapMethod::kDop853, 1e-12);
+    ASSERT_TRUE(ode) << ode.error().describe();
+    for (const double th : {half - 1e-3, half - 1e-5, half - 1e-9, half - 1e-15, half, half + 1e-15,
+                            half + 1e-9, half + 1e-5, half + 1e-3}) {
+      const RayResult c = q.eval(th);
+      ASSERT_TRUE(c.escaped()) << "r " << r << " theta " << th;
+      const RayResult o = (*ode)->eval(th);
+      ASSERT_TRUE(o.escaped());
+      EXPECT_NEAR(c.theta_src, o.theta_src, 1e-11) << "r " << r << " theta " << th;
+      EXPECT_NEAR(c.delta_phi, o.delta_phi, 1e-11) << "r " << r << " theta " << th;
+    }
+    // theta_src has a finite slope across 90 deg: 2e-9 apart gives a few 1e-9.
+    EXPECT_NEAR(q.eval(half - 1e-9).theta_src, q.eval(half + 1e-9).theta_src, 1e-8) << r;
   }
 }
 
