@@ -326,7 +326,17 @@ Expected<nlohmann::json> checkValidity(const Job& job, const nlohmann::json& sti
   in.max_parallax_px = v.max_parallax_px;
   const double stitched_depth = stitch.is_object() ? stitch.value("nearest_feature_m", 0.0) : 0.0;
   in.scene_depth_m = v.scene_depth_m ? *v.scene_depth_m : stitched_depth;
-  if (!(in.scene_depth_m > 0)) return nlohmann::json();
+  if (!(in.scene_depth_m > 0)) {
+    if (!v.given) return nlohmann::json();
+    // Asked for, but the stitch summary has no depth (every track at infinity, or a summary
+    // written before stitches recorded it).
+    const std::string msg =
+        "validity: no scene depth to check against (the stitch found no near feature); give "
+        "validity.scene_depth_m";
+    if (v.strict) return fail(ErrorCode::kInvalidArgument, msg + " (validity.strict)");
+    log(msg);
+    return nlohmann::json{{"checked", false}, {"warnings", {msg}}};
+  }
   const std::string depth_from = v.scene_depth_m ? "the job" : "the stitch's nearest feature";
   std::string offset_from = "the job";
   if (v.centre_offset_mm) {
@@ -346,6 +356,10 @@ Expected<nlohmann::json> checkValidity(const Job& job, const nlohmann::json& sti
     const int k = n > 1 ? int(std::lround(double(i) * (job.frames - 1) / (n - 1))) : 0;
     auto f = job.frameAt(k);
     if (!f) return std::unexpected(f.error());
+    // An estimate: a coarse table by the cheapest method does (the job's own budget and
+    // integrator are for its frames: a geodesic-* method would trace every sample).
+    f->budget_px = std::max(f->budget_px, 0.5);
+    f->method = physics::MapMethod::kAuto;
     frames.push_back(std::move(*f));
   }
   auto e = render::estimateParallax(frames, in);
@@ -409,6 +423,14 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
   }
   removeStaleTemporaries(o.out_dir);
 
+  // A job that states its scene depth needs nothing from the stitch to be checked: a strict
+  // one is refused before the rig moves.
+  if (job_in.validity.given && job_in.validity.scene_depth_m) {
+    auto v = checkValidity(job_in, nlohmann::json(), log);
+    if (!v) return std::unexpected(v.error());
+    res.validity = std::move(*v);
+  }
+
   // Capture and stitch: the job as rendered reads the stitched panorama (one per dolly stop).
   Job staged_job;
   std::string date_time;
@@ -461,10 +483,16 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
 
   // Near objects against the image-based approximation: a warning in the result, or (strict)
   // the job refused before any frame.
-  if (job.validity.given || staged) {
+  // (A job that states its scene depth was checked before its capture.) Without a validity
+  // section the check is advice: its own failure is a warning, not the job's.
+  if (!(job.validity.given && job.validity.scene_depth_m) && (job.validity.given || staged)) {
     auto v = checkValidity(job, res.stitch, log);
-    if (!v) return std::unexpected(v.error());
-    res.validity = std::move(*v);
+    if (!v && job.validity.given) return std::unexpected(v.error());
+    if (!v) {
+      log(fmt::format("validity: warning: not checked: {}", v.error().describe()));
+    } else {
+      res.validity = std::move(*v);
+    }
   }
 
   // The checkpoint: resume only a run of this very job on this very panorama (every stop's).

@@ -452,6 +452,12 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
   if (by_stop.empty()) {
     return fail(ErrorCode::kInvalidArgument, fmt::format("{}: no shots to stitch", dir.string()));
   }
+  if (job.capture && !job.capture->stops_mm.empty() &&
+      by_stop.size() != job.capture->stops_mm.size()) {
+    return fail(ErrorCode::kInvalidArgument,
+                fmt::format("{}: {} of the job's {} dolly stops have shots", dir.string(),
+                            by_stop.size(), job.capture->stops_mm.size()));
+  }
   const bool several = by_stop.size() > 1;
   if (!several && !job.dolly_keys.empty() && !job.capture) {
     return fail(
