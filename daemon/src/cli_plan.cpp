@@ -59,13 +59,22 @@ CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
   p->add_option("--size", o.size, "WxH pixels (default 1280x720)");
   p->add_option("--look", o.look, "YAW,PITCH[,ROLL]: camera orientation (default 0,0,0)");
   p->add_option("--budget-px", o.budget_px, "geometric error budget, output pixels (0.05)");
+  p->add_option("--filter", o.filter,
+                "the render's filter (as render; default bilinear): ssN with N >= 3 needs twice "
+                "the panorama width");
   p->add_option("--frames", o.frames, "sequence length (0: one frame)")
       ->check(CLI::Range(0, 100000));
   p->add_option("--keyframe", o.keyframe, "sequence keyframes NAME=VALUE@T,... (as render)");
-  p->add_option("--lens-hfov", o.lens_hfov_deg, "capture lens horizontal field, deg (60)")
+  p->add_option("--lens-hfov", o.lens_hfov_deg,
+                "capture lens horizontal field, deg (the --rig camera's, else 60)")
       ->check(CLI::Range(1.0, 179.0));
-  p->add_option("--lens-vfov", o.lens_vfov_deg, "capture lens vertical field, deg (45)")
+  p->add_option("--lens-vfov", o.lens_vfov_deg,
+                "capture lens vertical field, deg (the --rig camera's, else 45)")
       ->check(CLI::Range(1.0, 179.0));
+  p->add_option("--lens-width", o.lens_width_px,
+                "capture lens pixels across (the --rig camera's): the panorama width it resolves, "
+                "and the field of view that would resolve the recommended one")
+      ->check(CLI::Range(16, 65536));
   p->add_option("--overlap", o.overlap, "field shared by neighbouring shots, [0, 0.9] (0.25)")
       ->check(CLI::Range(0.0, 0.9));
   p->add_option("--margin-deg", o.margin_deg,
@@ -74,7 +83,8 @@ CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
   p->add_option("--mask-width", o.mask_width, "mask cells around the equator (1440: 0.25 deg)")
       ->check(CLI::Range(64, 8192));
   p->add_option("--rig", o.rig,
-                "rig config (YAML) for the capture-time model: axis speeds and settle time");
+                "rig config (YAML): the capture-time model (axis speeds, settle time) and the "
+                "lens (its camera's field of view and pixels)");
   p->add_option("--scene-depth-m", o.scene_depth_m,
                 "distance of the nearest scene object, metres: estimate the parallax the "
                 "image-based approximation makes there (render/validity.h)")
@@ -95,6 +105,27 @@ CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
   p->add_option("--plan-json", o.plan_json, "write the capture plan (with its mask) as JSON");
   return p;
 }
+
+namespace {
+
+/// Whether the capture lens resolves the recommended panorama width `w`, and what would.
+std::string lensAdvice(int w, double hfov_deg, int width_px) {
+  const int lens = rig::lensPanoramaWidth(hfov_deg, width_px);
+  if (lens >= w) {
+    return fmt::format(
+        "{:.0f} deg over {} px resolves {} px around, {:.1f}x what the frames need: stitching at "
+        "{} keeps every detail they show ({:.0f}% fewer pixels)",
+        hfov_deg, width_px, lens, double(lens) / w, w,
+        100.0 * (1.0 - (double(w) * w) / (double(lens) * lens)));
+  }
+  return fmt::format(
+      "{:.0f} deg over {} px resolves {} px around, {:.2f}x less than the frames need: a lens of "
+      "at most {:.1f} deg across (the same sensor) would resolve it; with this one the "
+      "panorama, not the render, limits the detail where the map magnifies most",
+      hfov_deg, width_px, lens, double(w) / lens, rig::hfovForPanoramaWidth(w, width_px));
+}
+
+}  // namespace
 
 int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   auto usage = [&](const Error& e) {
@@ -122,6 +153,9 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   } else {
     auto base = viewFrame(o);
     if (!base) return usage(base.error());
+    auto filter = render::parseFilter(o.filter);
+    if (!filter) return usage(filter.error());
+    base->settings.filter = *filter;
     std::optional<render::Keyframes> keys;
     if (!o.keyframe.empty()) {
       auto k = render::parseKeyframes(o.keyframe);
@@ -133,6 +167,8 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   }
   rig::CaptureTimeModel tm;
   std::string model = "default";
+  double lens_hfov = 60.0, lens_vfov = 45.0;
+  int lens_width = 0;  // pixels across; 0: unknown
   if (!o.rig.empty()) {
     auto rc = rig::loadRigConfig(o.rig);
     if (!rc) return usage(rc.error());
@@ -143,7 +179,13 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     }
     tm.settle_s = std::chrono::duration<double>(rc->mount.settle).count();
     model = o.rig;
+    lens_hfov = rc->camera.hfov_deg;
+    lens_vfov = rig::verticalFov(rc->camera.hfov_deg, rc->camera.width, rc->camera.height);
+    lens_width = rc->camera.width;
   }
+  if (o.lens_hfov_deg > 0) lens_hfov = o.lens_hfov_deg;
+  if (o.lens_vfov_deg > 0) lens_vfov = o.lens_vfov_deg;
+  if (o.lens_width_px > 0) lens_width = o.lens_width_px;
 
   render::VisibilityOptions vo;
   vo.calibration_margin_deg = o.margin_deg;
@@ -154,8 +196,8 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     return 1;
   }
   rig::PlanRequest rq;
-  rq.hfov_deg = o.lens_hfov_deg;
-  rq.vfov_deg = o.lens_vfov_deg;
+  rq.hfov_deg = lens_hfov;
+  rq.vfov_deg = lens_vfov;
   rq.overlap = o.overlap;
   rq.dolly_stops_mm = stops_mm;
   auto full = rig::CapturePlan::make(rq);
@@ -205,9 +247,14 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
                        {"tilt_deg_per_s", tm.tilt_deg_per_s},
                        {"settle_s", tm.settle_s},
                        {"shot_s", tm.shot_s}};
-    j["lens"] = {
-        {"hfov_deg", o.lens_hfov_deg}, {"vfov_deg", o.lens_vfov_deg}, {"overlap", o.overlap}};
+    j["lens"] = {{"hfov_deg", lens_hfov}, {"vfov_deg", lens_vfov}, {"overlap", o.overlap}};
     j["panorama"] = {{"width", w}, {"height", w / 2}};
+    if (lens_width > 0) {
+      j["lens"]["width_px"] = lens_width;
+      j["panorama"]["lens_width"] = rig::lensPanoramaWidth(lens_hfov, lens_width);
+      j["panorama"]["hfov_deg_for_width"] = rig::hfovForPanoramaWidth(w, lens_width);
+      j["panorama"]["advice"] = lensAdvice(w, lens_hfov, lens_width);
+    }
     if (parallax) j["parallax"] = parallax->toJson();
     out << j.dump(2) << "\n";
     return 0;
@@ -224,11 +271,16 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
              "capture:   {:.1f} s (full sphere {:.1f} s; model {}: pan {} deg/s, tilt {} deg/s, "
              "settle {} s, {} s a shot)\n",
              t_plan, t_full, model, tm.pan_deg_per_s, tm.tilt_deg_per_s, tm.settle_s, tm.shot_s);
-  fmt::print(out,
-             "panorama:  {} x {} recommended{} (max magnification {:.1f} px/rad at yaw {:.1f}, "
-             "pitch {:.1f} deg)\n",
-             w, w / 2, vis->width_clamped ? " (clamped)" : "", vis->max_magnification,
-             radToDeg(at.yaw), radToDeg(at.pitch));
+  fmt::print(
+      out,
+      "panorama:  {} x {} recommended{} (magnification {:.1f} px/rad over 95% of the frames' "
+      "area, largest {:.1f} at yaw {:.1f}, pitch {:.1f} deg; {:g} texels a pixel's "
+      "footprint for the filter)\n",
+      w, w / 2, vis->width_clamped ? " (clamped)" : "", vis->sizing_magnification,
+      vis->max_magnification, radToDeg(at.yaw), radToDeg(at.pitch), vis->texels_per_footprint);
+  if (lens_width > 0) {
+    fmt::print(out, "lens:      {}\n", lensAdvice(w, lens_hfov, lens_width));
+  }
   if (parallax) {
     fmt::print(out, "parallax:  {:.3g} px in all, {} the {} px budget\n", parallax->totalPx(),
                parallax->exceeds() ? "over" : "within", o.max_parallax_px);

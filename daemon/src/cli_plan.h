@@ -13,10 +13,12 @@ namespace relcam::cli::detail {
 struct PlanOptions {
   MetricOptions metric;
   std::string axis = "0,0", boost, camera = "pinhole", size = "1280x720", look = "0,0,0", keyframe,
-              rig, mask_png, plan_json, job;
+              filter = "bilinear", rig, mask_png, plan_json, job;
   double fov_deg = 90.0, budget_px = 0.05;
   int frames = 0;
-  double lens_hfov_deg = 60.0, lens_vfov_deg = 45.0, overlap = 0.25;
+  /// 0: the rig's camera with --rig, else 60 x 45 deg and no pixel count.
+  double lens_hfov_deg = 0.0, lens_vfov_deg = 0.0, overlap = 0.25;
+  int lens_width_px = 0;
   double margin_deg = 0.5;
   int mask_width = 1440;
   bool json = false;

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <thread>
+#include <vector>
 
 #include "relcam/render/cube_map.h"
 
@@ -156,14 +158,29 @@ Rgba gridColour(const Vec3& d, const GridSpec& spec) {
   return c;
 }
 
-Image makeGridPanorama(int width, const GridSpec& spec) {
-  const int height = std::max(1, width / 2);
+Image makeGridPanorama(int width, const GridSpec& spec, int samples_per_axis) {
+  const int height = std::max(1, width / 2), n = std::max(1, samples_per_axis);
   Image img(width, height);
-  for (int j = 0; j < height; ++j) {
-    for (int i = 0; i < width; ++i) {
-      const Rgba c = gridColour(directionFromEquirect((i + 0.5) / width, (j + 0.5) / height), spec);
-      std::copy(c.data(), c.data() + 4, img.px(i, j));
+  auto rows = [&](int j0, int j1) {
+    for (int j = j0; j < j1; ++j) {
+      for (int i = 0; i < width; ++i) {
+        Rgba c = Rgba::Zero();
+        for (int sy = 0; sy < n; ++sy) {
+          for (int sx = 0; sx < n; ++sx) {
+            c += gridColour(
+                directionFromEquirect((i + (sx + 0.5) / n) / width, (j + (sy + 0.5) / n) / height),
+                spec);
+          }
+        }
+        c /= float(n * n);
+        std::copy(c.data(), c.data() + 4, img.px(i, j));
+      }
     }
+  };
+  const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, height);
+  std::vector<std::jthread> pool;
+  for (int t = 0; t < threads; ++t) {
+    pool.emplace_back(rows, height * t / threads, height * (t + 1) / threads);
   }
   return img;
 }

@@ -80,6 +80,10 @@ int panoramaWidthFor(double magnification, int max_width, bool* clamped) {
   return std::max(256, static_cast<int>(rounded));
 }
 
+double texelsPerFootprint(const FilterSpec& filter) {
+  return filter.filter == Filter::kSupersample && filter.supersample >= 3 ? 3.0 : 1.5;
+}
+
 nlohmann::json Visibility::summaryJson() const {
   const YawPitch yp = yawPitchFromDirection(max_magnification_source);
   return {{"frames", frames},
@@ -91,7 +95,9 @@ nlohmann::json Visibility::summaryJson() const {
           {"max_magnification_px_per_rad", max_magnification},
           {"max_magnification_at_deg", {radToDeg(yp.yaw), radToDeg(yp.pitch)}},
           {"max_magnification_frame", max_magnification_frame},
+          {"sizing_magnification_px_per_rad", sizing_magnification},
           {"recommended_width", recommended_width},
+          {"texels_per_footprint", texels_per_footprint},
           {"width_clamped", width_clamped},
           {"largest_radius_deg", radToDeg(largest_radius_rad)},
           {"ms", ms}};
@@ -104,6 +110,21 @@ struct Point {
   SourceSample s;
 };
 
+/// The value below which `q` of the total weight lies (q = 1: the largest); 0 when empty.
+double areaPercentile(std::vector<std::pair<double, double>> samples, double q) {
+  if (samples.empty()) return 0.0;
+  std::sort(samples.begin(), samples.end());
+  if (q >= 1.0) return samples.back().first;
+  double total = 0.0;
+  for (const auto& [value, weight] : samples) total += weight;
+  double below = 0.0;
+  for (const auto& [value, weight] : samples) {
+    below += weight;
+    if (below >= q * total) return value;
+  }
+  return samples.back().first;
+}
+
 /// State of one computeVisibility call.
 struct Marker {
   const VisibilityOptions& o;
@@ -115,6 +136,8 @@ struct Marker {
   Visibility& v;
   int frame = 0;
   const FrameMap* map = nullptr;
+  /// The current frame's resolved leaves: magnification and area (output pixels squared).
+  std::vector<std::pair<double, double>> frame_magnifications;
 
   Point eval(double x, double y) {
     ++v.samples;
@@ -146,6 +169,7 @@ struct Marker {
     j << ex.dot(t1), ey.dot(t1), ex.dot(t2), ey.dot(t2);
     const Eigen::Vector2d sv = Eigen::JacobiSVD<Eigen::Matrix2d>(j).singularValues();
     const double mag = sv(1) > 1e-300 ? 1.0 / sv(1) : std::numeric_limits<double>::infinity();
+    frame_magnifications.emplace_back(mag, size * size);
     if (mag > v.max_magnification) {
       v.max_magnification = mag;
       v.max_magnification_source = centre;
@@ -239,7 +263,8 @@ Expected<Visibility> computeVisibility(const std::vector<FrameRenderer::Frame>& 
   if (frames.empty()) return fail(ErrorCode::kInvalidArgument, "no frames to plan for");
   if (!(o.calibration_margin_deg >= 0.0) || !(o.filter_support_px >= 0.0) || o.max_depth < 0 ||
       o.max_depth > 16 || o.initial_step_px < 0 || o.max_width < 256 || o.magnification_width < 4 ||
-      !(o.texels_per_footprint > 0.0) || o.magnification_width % 2 != 0 ||
+      !(o.texels_per_footprint >= 0.0) || o.magnification_width % 2 != 0 ||
+      !(o.magnification_percentile > 0.5 && o.magnification_percentile <= 1.0) ||
       !(o.spacing_rad >= 0.0)) {
     return fail(ErrorCode::kInvalidArgument, "visibility options out of range");
   }
@@ -250,16 +275,18 @@ Expected<Visibility> computeVisibility(const std::vector<FrameRenderer::Frame>& 
   v.magnification_width = o.magnification_width;
   v.magnification.assign(
       std::size_t(o.magnification_width) * std::size_t(o.magnification_width / 2), 0.0);
-  Marker mk{o, 0.0, 0.0, 0.0, {}, *mask, v};
+  Marker mk{o, 0.0, 0.0, 0.0, {}, *mask, v, 0, nullptr, {}};
   mk.tau = o.spacing_rad > 0.0 ? o.spacing_rad : v.mask.cellAngle();
   mk.margin = degToRad(o.calibration_margin_deg);
   mk.r0 = std::max(mk.margin, mk.tau / 4);
 
+  double needed = 0.0;  // the largest magnification times its frame's k
   for (std::size_t k = 0; k < frames.size() && !v.full_sphere; ++k) {
     auto map = FrameMap::make(frames[k]);
     if (!map) return fail(map.error().code, fmt::format("frame {}: {}", k, map.error().message));
     mk.map = &*map;
     mk.frame = int(k);
+    mk.frame_magnifications.clear();
     const OutputCamera& cam = frames[k].settings.camera;
     int step = o.initial_step_px;
     if (step == 0) {
@@ -290,6 +317,12 @@ Expected<Visibility> computeVisibility(const std::vector<FrameRenderer::Frame>& 
       }
       std::swap(above, below);
     }
+    const double kf = o.texels_per_footprint > 0.0 ? o.texels_per_footprint
+                                                   : texelsPerFootprint(frames[k].settings.filter);
+    v.texels_per_footprint = std::max(v.texels_per_footprint, kf);
+    const double sizing = areaPercentile(mk.frame_magnifications, o.magnification_percentile);
+    v.sizing_magnification = std::max(v.sizing_magnification, sizing);
+    needed = std::max(needed, sizing * kf);
     ++v.frames;
   }
 
@@ -303,8 +336,7 @@ Expected<Visibility> computeVisibility(const std::vector<FrameRenderer::Frame>& 
     }
   }
   v.coverage = v.mask.coverage();
-  v.recommended_width =
-      panoramaWidthFor(v.max_magnification * o.texels_per_footprint, o.max_width, &v.width_clamped);
+  v.recommended_width = panoramaWidthFor(needed, o.max_width, &v.width_clamped);
   v.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return v;
 }

@@ -229,6 +229,16 @@ double verticalFov(double hfov_deg, int width, int height) {
   return radToDeg(2.0 * std::atan(std::tan(degToRad(hfov_deg / 2)) * height / width));
 }
 
+int lensPanoramaWidth(double hfov_deg, int width_px) {
+  const double f = width_px / 2.0 / std::tan(degToRad(hfov_deg) / 2.0);
+  return static_cast<int>(std::ceil(2.0 * std::numbers::pi * f));
+}
+
+double hfovForPanoramaWidth(int panorama_width, int width_px) {
+  const double f = panorama_width / (2.0 * std::numbers::pi);
+  return radToDeg(2.0 * std::atan(width_px / 2.0 / f));
+}
+
 Expected<CapturePlan> CapturePlan::make(const PlanRequest& request) {
   if (auto r = validate(request); !r) return std::unexpected(r.error());
   const double h = request.hfov_deg * (1.0 - request.overlap);

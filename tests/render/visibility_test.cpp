@@ -112,9 +112,10 @@ TEST(Visibility, MaskHoldsEverySourceADensePerPixelEvaluationSamples) {
       EXPECT_LT(v->coverage, 0.5) << c.name;
     }
     std::printf(
-        "%-28s coverage %.3f, %zu samples, max magnification %.1f px/rad -> width %d, "
-        "%.0f ms\n",
-        c.name, v->coverage, v->samples, v->max_magnification, v->recommended_width, v->ms);
+        "%-28s coverage %.3f, %zu samples, magnification %.1f px/rad (largest %.1f) -> width "
+        "%d, %.0f ms\n",
+        c.name, v->coverage, v->samples, v->sizing_magnification, v->max_magnification,
+        v->recommended_width, v->ms);
   }
 }
 
@@ -163,25 +164,6 @@ TEST(Visibility, SequencesUniteTheirFrames) {
   EXPECT_FALSE(sequenceFrames(base, &*keys, 0));  // keys without a frame count
 }
 
-/// A grid panorama of width w, each texel the mean of 2 x 2 samples (band-limited enough for
-/// the halvings below).
-Image gridPanorama(int w, const GridSpec& g) {
-  Image img(w, w / 2);
-  for (int j = 0; j < w / 2; ++j) {
-    for (int i = 0; i < w; ++i) {
-      Rgba c = Rgba::Zero();
-      for (int s = 0; s < 4; ++s) {
-        c += gridColour(directionFromEquirect((i + 0.25 + 0.5 * (s % 2)) / w,
-                                              (j + 0.25 + 0.5 * (s / 2)) / (w / 2)),
-                        g);
-      }
-      c /= 4.0f;
-      std::copy(c.data(), c.data() + 4, img.px(i, j));
-    }
-  }
-  return img;
-}
-
 TEST(Visibility, RecommendedResolutionIsWhereThePanoramaStopsLimiting) {
   // Special relativity at beta = 0.5 looking back: the rear sky is magnified by about 1.7.
   FrameRenderer::Frame f = view(minkowski(0.5), 180, 96, 54);
@@ -190,13 +172,16 @@ TEST(Visibility, RecommendedResolutionIsWhereThePanoramaStopsLimiting) {
   const int w = v->recommended_width;
   ASSERT_FALSE(v->width_clamped);
   const double flat_px_per_rad = f.settings.camera.focalPx();
-  EXPECT_GT(v->max_magnification, 1.5 * flat_px_per_rad);  // magnified, so above the flat need
-  // The width follows the magnification: 2 pi k m, k texels per footprint.
-  EXPECT_NEAR(w, 2 * std::numbers::pi * 1.5 * v->max_magnification, 64);
+  EXPECT_GT(v->sizing_magnification, 1.5 * flat_px_per_rad);  // magnified: above the flat need
+  // The width follows the magnification of all but 1% of the frame: 2 pi k m, k texels per
+  // footprint; the largest (at the corners) is a little more.
+  EXPECT_NEAR(w, 2 * std::numbers::pi * 1.5 * v->sizing_magnification, 64);
+  EXPECT_GT(v->max_magnification, v->sizing_magnification);
+  EXPECT_LT(v->max_magnification, 1.2 * v->sizing_magnification);
   GridSpec g;
   g.spacing_deg = 3.0;
   g.line_sigma_deg = 0.2;
-  const Image twice = gridPanorama(2 * w, g);
+  const Image twice = makeGridPanorama(2 * w, g, 2);  // band-limited enough for the halvings
   const Image at = halve(twice), half = halve(at);
   auto ref_map = makeReferenceMap(f.view.metric, f.method, 1e-6);
   ASSERT_TRUE(ref_map);
@@ -215,10 +200,67 @@ TEST(Visibility, RecommendedResolutionIsWhereThePanoramaStopsLimiting) {
     return compareImages(img, truth).psnr_db;
   };
   const double p2 = psnr(twice), p1 = psnr(at), ph = psnr(half);
-  std::printf("width %d (max magnification %.1f px/rad): PSNR at 2W %.2f dB, W %.2f, W/2 %.2f\n", w,
-              v->max_magnification, p2, p1, ph);
+  std::printf(
+      "width %d (magnification %.1f px/rad, largest %.1f): PSNR at 2W %.2f dB, W %.2f, W/2 %.2f\n",
+      w, v->sizing_magnification, v->max_magnification, p2, p1, ph);
   EXPECT_LE(p2 - p1, 0.5);
   EXPECT_GT(p2 - ph, 2.0 * std::max(0.25, p2 - p1));
+}
+
+TEST(Visibility, ACausticDoesNotAskForTheClampedWidth) {
+  // Looking back at v = 1.2 the map folds at the blind cone's rim: the magnification there is
+  // unbounded over a vanishing area. Sizing the panorama for it asked for the 32768 clamp
+  // (537 Mpx) where a render from 18432 and from 9216 differed by 0.01 dB (bench/SCENE.md).
+  auto v = computeVisibility({view(warp(1.2), 180)});
+  ASSERT_TRUE(v);
+  EXPECT_GT(v->max_magnification, 1e5);
+  EXPECT_FALSE(v->width_clamped);
+  EXPECT_LT(v->recommended_width, 8192);
+  EXPECT_NEAR(v->recommended_width, 2 * std::numbers::pi * 1.5 * v->sizing_magnification, 64);
+  // The percentile is an option: 1 sizes for the largest again.
+  VisibilityOptions o;
+  o.magnification_percentile = 1.0;
+  auto largest = computeVisibility({view(warp(1.2), 180)}, o);
+  ASSERT_TRUE(largest);
+  EXPECT_TRUE(largest->width_clamped);
+  o.magnification_percentile = 0.3;
+  EXPECT_FALSE(computeVisibility({view(warp(1.2), 180)}, o));
+}
+
+TEST(Visibility, FiltersOfManySamplesGetTwiceTheWidth) {
+  // 4 x 4 samples a pixel come close to the pixel's box, and a panorama at 1.5 texels a
+  // footprint then lost up to 4.6 dB against twice the width (bench/SCENE.md): they get k = 3.
+  FrameRenderer::Frame f = view(minkowski(0.5), 180, 96, 54);
+  auto bilinear = computeVisibility({f});
+  f.settings.filter = *parseFilter("ss4");
+  auto ss4 = computeVisibility({f});
+  f.settings.filter = *parseFilter("ss2");
+  auto ss2 = computeVisibility({f});
+  ASSERT_TRUE(bilinear && ss4 && ss2);
+  EXPECT_EQ(bilinear->texels_per_footprint, 1.5);
+  EXPECT_EQ(ss2->texels_per_footprint, 1.5);
+  EXPECT_EQ(ss4->texels_per_footprint, 3.0);
+  EXPECT_EQ(ss2->recommended_width, bilinear->recommended_width);
+  EXPECT_NEAR(ss4->recommended_width, 2 * std::numbers::pi * 3.0 * ss4->sizing_magnification, 64);
+  EXPECT_NEAR(ss4->recommended_width, 2 * bilinear->recommended_width, 64);
+  // A sequence takes each frame's own k: an ss4 frame that sees less magnification than a
+  // bilinear one is sized by whichever needs more.
+  FrameRenderer::Frame front = view(minkowski(0.5), 0, 96, 54);  // demagnified ahead
+  front.settings.filter = *parseFilter("ss4");
+  FrameRenderer::Frame back = view(minkowski(0.5), 180, 96, 54);
+  auto both = computeVisibility({front, back});
+  auto front_only = computeVisibility({front});
+  ASSERT_TRUE(both && front_only);
+  EXPECT_EQ(both->texels_per_footprint, 3.0);
+  EXPECT_EQ(both->recommended_width,
+            std::max(front_only->recommended_width, bilinear->recommended_width));
+  // An explicit k overrides the filters'.
+  VisibilityOptions o;
+  o.texels_per_footprint = 1.5;
+  f.settings.filter = *parseFilter("ss4");
+  auto forced = computeVisibility({f}, o);
+  ASSERT_TRUE(forced);
+  EXPECT_EQ(forced->recommended_width, bilinear->recommended_width);
 }
 
 }  // namespace

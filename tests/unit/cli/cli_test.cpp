@@ -5,8 +5,10 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <numbers>
 #include <sstream>
 #include <vector>
 
@@ -14,6 +16,7 @@ namespace relcam::cli {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 struct Run {
   int rc;
@@ -243,6 +246,34 @@ TEST(CliPlan, PlansFewerShotsForAForwardWarpViewAndReportsJson) {
   EXPECT_GT(std::filesystem::file_size(png), 100u);
   EXPECT_GT(std::filesystem::file_size(plan), 100u);
   std::filesystem::remove_all(dir);
+}
+
+TEST(CliPlan, SaysWhetherTheLensResolvesTheRecommendedWidth) {
+  // 70 deg over 1280 px: one texel per pixel at the centre is ceil(2 pi 640 / tan 35 deg) wide.
+  const int lens =
+      int(std::ceil(2 * std::numbers::pi * 640 / std::tan(35 * std::numbers::pi / 180)));
+  const auto big =
+      run({"plan", "--metric", "alcubierre", "--v", "5", "--size", "960x540", "--lens-hfov", "70",
+           "--lens-vfov", "43", "--lens-width", "1280", "--json"});
+  ASSERT_EQ(big.rc, 0) << big.err;
+  const auto j = nlohmann::json::parse(big.out);
+  EXPECT_EQ(j.at("lens").at("width_px"), 1280);
+  EXPECT_EQ(j.at("panorama").at("lens_width").get<int>(), lens);
+  const int w = j.at("panorama").at("width").get<int>();
+  ASSERT_GT(w, lens);  // 960 px over 90 deg, magnified: finer than this lens
+  const double hfov = j.at("panorama").at("hfov_deg_for_width").get<double>();
+  EXPECT_LT(hfov, 70.0);
+  // That field of view puts w texels around: 2 pi (640 / tan(hfov / 2)) = w.
+  EXPECT_NEAR(2 * std::numbers::pi * 640 / std::tan(hfov * std::numbers::pi / 360), w, 1e-6 * w);
+  EXPECT_THAT(j.at("panorama").at("advice").get<std::string>(), HasSubstr("less than"));
+  const auto small = run({"plan", "--metric", "alcubierre", "--v", "5", "--size", "160x90",
+                          "--lens-hfov", "70", "--lens-width", "1280"});
+  ASSERT_EQ(small.rc, 0) << small.err;
+  EXPECT_THAT(small.out, HasSubstr("keeps every detail"));
+  // Without a pixel count there is no advice.
+  const auto none = run({"plan", "--metric", "alcubierre", "--v", "5", "--size", "160x90"});
+  ASSERT_EQ(none.rc, 0) << none.err;
+  EXPECT_THAT(none.out, Not(HasSubstr("lens:")));
 }
 
 TEST(CliPlan, BadRequestsAreUsageErrors) {

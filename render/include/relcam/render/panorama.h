@@ -53,7 +53,10 @@ struct GridSpec {
   bool tilted_circles = true;
 };
 [[nodiscard]] Rgba gridColour(const Vec3& direction, const GridSpec& spec);
-[[nodiscard]] Image makeGridPanorama(int width, const GridSpec& spec = {});
+/// The grid as an equirectangular image `width` wide, each texel the mean of N x N samples
+/// (N = `samples_per_axis`; 1: its centre), rows on all cores.
+[[nodiscard]] Image makeGridPanorama(int width, const GridSpec& spec = {},
+                                     int samples_per_axis = 1);
 
 /// Panorama whose RGB is the world direction itself (x, y, z) and alpha 1: rendering it reads
 /// off the source direction of every pixel, for geometry tests.

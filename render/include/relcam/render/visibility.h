@@ -18,11 +18,16 @@
 // Magnification: per leaf, the map's Jacobian by differences across the leaf gives the source
 // angle per output pixel along its minor axis, sigma_min; the magnification is 1 / sigma_min
 // output pixels per source radian. The panorama's equirectangular texel (2 pi / W at the
-// equator, also the cube face's centre texel) must not exceed sigma_min / k:
-//   W = 2 pi k x max magnification, rounded up to a multiple of 64 and clamped to max_width,
-// k = texels_per_footprint. k = 1 (a texel per footprint) still lost 1.2 dB against twice the
-// width in the resolution test (bilinear reconstruction attenuates detail near its own
-// Nyquist limit); k = 1.5 loses none measurable (docs/planning.md).
+// equator, also the cube face's centre texel) must not exceed sigma_min / k over all but 5% of
+// each frame's area (`magnification_percentile`; a caustic's magnification is unbounded over a
+// vanishing area):
+//   W = 2 pi k x that magnification, rounded up to a multiple of 64 and clamped to max_width,
+// k = texels_per_footprint, by default from each frame's filter (texelsPerFootprint). k = 1 (a
+// texel per footprint) still lost 1.2 dB against twice the width in the resolution test
+// (bilinear reconstruction attenuates detail near its own Nyquist limit); k = 1.5 loses none
+// measurable for filters of up to 2 x 2 samples a pixel, but renders of 4 x 4 samples, which
+// come close to the pixel's box, lost up to 4.6 dB at it against twice the width
+// (bench/SCENE.md): they get k = 3 (docs/planning.md).
 
 #include <cstddef>
 #include <nlohmann/json.hpp>
@@ -44,11 +49,16 @@ struct VisibilityOptions {
   double filter_support_px = 1.0;
   /// Target source spacing between neighbouring samples (rad); 0: the mask's cell angle.
   double spacing_rad = 0.0;
-  int max_depth = 6;                  ///< a quad is split at most this many times
-  int initial_step_px = 0;            ///< quad size in pixels before splitting; 0: from the spacing
-  int max_width = 32768;              ///< the recommended panorama width is clamped to this
-  double texels_per_footprint = 1.5;  ///< k: panorama texels per output pixel's minor axis
-  int magnification_width = 72;       ///< grid of the per-region magnification (5 deg cells)
+  int max_depth = 6;        ///< a quad is split at most this many times
+  int initial_step_px = 0;  ///< quad size in pixels before splitting; 0: from the spacing
+  int max_width = 32768;    ///< the recommended panorama width is clamped to this
+  /// k: panorama texels per output pixel's minor axis; 0: each frame's texelsPerFootprint.
+  double texels_per_footprint = 0.0;
+  /// The panorama is sized for this fraction of each frame's area, by magnification (1: the
+  /// largest). At a caustic (a fold of the map: the Einstein ring, the blind cone's rim) the
+  /// magnification is unbounded over a vanishing area; sizing for it would ask for the clamp.
+  double magnification_percentile = 0.95;
+  int magnification_width = 72;  ///< grid of the per-region magnification (5 deg cells)
 };
 
 struct Visibility {
@@ -63,7 +73,10 @@ struct Visibility {
   /// of the largest magnification of the output pixels whose source falls in the cell (0: none).
   std::vector<double> magnification;
   int magnification_width = 0;
-  int recommended_width = 0;  ///< equirect panorama width (height = width / 2)
+  /// The magnification the width is sized for: the largest of the frames' area percentiles.
+  double sizing_magnification = 0.0;
+  int recommended_width = 0;          ///< equirect panorama width (height = width / 2)
+  double texels_per_footprint = 0.0;  ///< the largest k of the frames'
   bool width_clamped = false;
   std::size_t frames = 0, samples = 0, escaped = 0;
   double largest_radius_rad = 0.0;  ///< largest marking radius used (margins included)
@@ -75,6 +88,11 @@ struct Visibility {
 /// at t = k / (frames - 1) with the keyframes applied, exactly as the sequence renders them.
 [[nodiscard]] Expected<std::vector<FrameRenderer::Frame>> sequenceFrames(
     const FrameRenderer::Frame& base, const Keyframes* keys, int frames);
+
+/// Panorama texels per output pixel's footprint that a filter needs: 1.5 for nearest, bilinear,
+/// trilinear, footprint and ss2 (their own sampling error hides a finer panorama's gain), 3 for
+/// ssN with N >= 3.
+[[nodiscard]] double texelsPerFootprint(const FilterSpec& filter);
 
 /// The equirectangular width at which one texel (2 pi / W) is no larger than 1 / magnification:
 /// a multiple of 64, at least 256, clamped to `max_width` (clamped set when it was).

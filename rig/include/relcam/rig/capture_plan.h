@@ -110,4 +110,12 @@ struct CaptureTimeModel {
 /// Vertical field of view of a pinhole with horizontal field `hfov_deg` and the given aspect.
 [[nodiscard]] double verticalFov(double hfov_deg, int width, int height);
 
+/// The equirectangular width at which a pinhole lens of `hfov_deg` over `width_px` pixels puts
+/// one texel per pixel at its centre: ceil(2 pi f), f = width_px / 2 / tan(hfov / 2) (the
+/// stitch's default width, before its clamp).
+[[nodiscard]] int lensPanoramaWidth(double hfov_deg, int width_px);
+/// The widest horizontal field of view at which a lens of `width_px` pixels resolves an
+/// equirectangular panorama `panorama_width` wide (the inverse of lensPanoramaWidth).
+[[nodiscard]] double hfovForPanoramaWidth(int panorama_width, int width_px);
+
 }  // namespace relcam::rig
