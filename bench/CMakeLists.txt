@@ -18,3 +18,9 @@ target_link_libraries(relcam_stitch_bench PRIVATE relcam::calib relcam::rig relc
                                                   OpenImageIO::OpenImageIO fmt::fmt
                                                   nlohmann_json::nlohmann_json relcam_warnings)
 target_include_directories(relcam_stitch_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests/calib)
+
+# What modelling only what a scene needs saves, and what it costs (bench/SCENE.md, issue 7).
+add_executable(relcam_scene_bench scene_bench.cpp)
+target_link_libraries(relcam_scene_bench PRIVATE relcam::render relcam::rig relcam::common
+                                                 fmt::fmt relcam_warnings)
+target_compile_definitions(relcam_scene_bench PRIVATE RELCAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,12 +1,18 @@
 #pragma once
 // Helpers shared by the benchmarks: medians, CSV to Markdown, the machine's name.
 #include <algorithm>
+#include <chrono>
 #include <fstream>
 #include <sstream>
 #include <string>
 #include <vector>
 
 namespace relcam::bench {
+
+/// Milliseconds since `t0` on the steady clock.
+inline double msSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
 
 inline double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());

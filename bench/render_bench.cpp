@@ -30,14 +30,11 @@ using namespace relcam::render;
 using relcam::bench::csvToMarkdownRows;
 using relcam::bench::machine;
 using relcam::bench::median;
+using relcam::bench::msSince;
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
 
 struct Config {
   bool fast = false;

@@ -50,14 +50,11 @@ using namespace relcam::render;
 using physics::MetricParams;
 using relcam::bench::machine;
 using relcam::bench::median;
+using relcam::bench::msSince;
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
 namespace {
-
-double msSince(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
 
 struct Config {
   bool fast = false;
@@ -116,22 +113,7 @@ void parallelRows(int n, F&& body) {
 }
 
 /// A grid panorama of width w, each texel the mean of 2 x 2 samples of the exact content.
-Image gridPanorama(int w, const GridSpec& g) {
-  Image img(w, w / 2);
-  parallelRows(w / 2, [&](int j) {
-    for (int i = 0; i < w; ++i) {
-      Rgba c = Rgba::Zero();
-      for (int s = 0; s < 4; ++s) {
-        c += gridColour(directionFromEquirect((i + 0.25 + 0.5 * (s % 2)) / w,
-                                              (j + 0.25 + 0.5 * (s / 2)) / (w / 2)),
-                        g);
-      }
-      c /= 4.0f;
-      std::copy(c.data(), c.data() + 4, img.px(i, j));
-    }
-  });
-  return img;
-}
+Image gridPanorama(int w, const GridSpec& g) { return makeGridPanorama(w, g, 2); }
 
 /// The panorama with every texel whose centre lies outside `mask` magenta.
 Image maskedPanorama(const Image& pano, const SphereMask& mask, std::size_t* painted) {
@@ -159,7 +141,7 @@ struct Row {
   bool full_sphere = false;
   std::size_t shots = 0, full_shots = 0;
   double t_plan = 0, t_full = 0;
-  double magnification = 0, dense_magnification = 0;
+  double magnification = 0, max_magnification = 0, dense_magnification = 0;
   int w_rec = 0, w_used = 0, w_default = 0;
   bool clamped = false;
   double px_plan = 0, px_full_w = 0, px_default = 0;
@@ -237,8 +219,8 @@ int run(const Config& c) {
   rq.overlap = 0.25;
   auto full = rig::CapturePlan::make(rq);
   if (!full) return std::fprintf(stderr, "%s\n", full.error().describe().c_str()), 1;
-  const double f_lens = rc->camera.width / 2.0 / std::tan(degToRad(rc->camera.hfov_deg) / 2.0);
-  const int w_default = std::min(8192, int(std::ceil(2.0 * std::numbers::pi * f_lens)));
+  const int w_default =
+      std::min(8192, rig::lensPanoramaWidth(rc->camera.hfov_deg, rc->camera.width));
 
   GridSpec g;
   // Lines about an output pixel wide at the frame's centre (0.2 deg at 320 pixels over 90 deg).
@@ -254,7 +236,8 @@ int run(const Config& c) {
   std::vector<Row> rows;
   std::string csv =
       "view,coverage,full_sphere,shots,full_shots,capture_s,full_capture_s,plan_ms,"
-      "magnification,dense_magnification,recommended_width,clamped,measured_width,default_width,"
+      "magnification,max_magnification,dense_magnification,recommended_width,clamped,measured_"
+      "width,default_width,"
       "pixels_plan,pixels_full_at_w,pixels_default,psnr_exact_content_ss2,psnr_exact_content_ss4,"
       "psnr_2w_ss2,psnr_2w_ss4,psnr_w_ss2,psnr_w_ss4,psnr_half_ss2,psnr_half_ss4,"
       "psnr_default_ss2,psnr_default_ss4,psnr_masked_ss2,psnr_masked_ss4,psnr_exact_map_ss2,"
@@ -278,7 +261,8 @@ int run(const Config& c) {
     r.full_shots = full->shots().size();
     r.t_plan = rig::estimateCaptureSeconds(*plan, tm);
     r.t_full = rig::estimateCaptureSeconds(*full, tm);
-    r.magnification = vis->max_magnification;
+    r.magnification = vis->sizing_magnification;
+    r.max_magnification = vis->max_magnification;
     r.dense_magnification = denseMagnification(f);
     r.w_rec = vis->recommended_width;
     r.clamped = vis->width_clamped;
@@ -368,20 +352,22 @@ int run(const Config& c) {
     }
     r.seconds = msSince(t_view) / 1000.0;
     std::fprintf(stderr,
-                 "%s: %zu of %zu shots, coverage %.1f%%, magnification %.1f (dense %.1f), W %d%s, "
+                 "%s: %zu of %zu shots, coverage %.1f%%, magnification %.1f (largest %.1f, dense "
+                 "%.1f), W %d%s, "
                  "PSNR ss2/ss4: exact %.2f/%.2f 2W %.2f/%.2f W %.2f/%.2f W/2 %.2f/%.2f default "
                  "%.2f/%.2f masked %.2f/%.2f (max diff %.3g), table %s %.2f ms, geodesic %.1f ms "
                  "(%.1f s)\n",
                  v.name.c_str(), r.shots, r.full_shots, 100 * r.coverage, r.magnification,
-                 r.dense_magnification, r.w_rec, r.clamped ? " (clamped)" : "", r.pinf[0],
-                 r.pinf[1], r.p2[0], r.p2[1], r.p1[0], r.p1[1], r.ph[0], r.ph[1], r.pd[0], r.pd[1],
-                 r.pmask[0], r.pmask[1], r.mask_max_diff, r.table_method.c_str(), r.table_ms,
-                 r.base_ms, r.seconds);
+                 r.max_magnification, r.dense_magnification, r.w_rec, r.clamped ? " (clamped)" : "",
+                 r.pinf[0], r.pinf[1], r.p2[0], r.p2[1], r.p1[0], r.p1[1], r.ph[0], r.ph[1],
+                 r.pd[0], r.pd[1], r.pmask[0], r.pmask[1], r.mask_max_diff, r.table_method.c_str(),
+                 r.table_ms, r.base_ms, r.seconds);
     csv += fmt::format(
-        "{},{:.4f},{},{},{},{:.1f},{:.1f},{:.0f},{:.1f},{:.1f},{},{},{},{},{:.0f},{:.0f},{:.0f}",
+        "{},{:.4f},{},{},{},{:.1f},{:.1f},{:.0f},{:.1f},{:.1f},{:.1f},{},{},{},{},{:.0f},{:.0f},{:."
+        "0f}",
         v.name, r.coverage, r.full_sphere, r.shots, r.full_shots, r.t_plan, r.t_full, r.plan_ms,
-        r.magnification, r.dense_magnification, r.w_rec, r.clamped, r.w_used, r.w_default,
-        r.px_plan, r.px_full_w, r.px_default);
+        r.magnification, r.max_magnification, r.dense_magnification, r.w_rec, r.clamped, r.w_used,
+        r.w_default, r.px_plan, r.px_full_w, r.px_default);
     for (const PsnrPair* q : {&r.pinf, &r.p2, &r.p1, &r.ph, &r.pd, &r.pmask, &r.pexact}) {
       csv += fmt::format(",{:.2f},{:.2f}", (*q)[0], (*q)[1]);
     }
@@ -465,19 +451,20 @@ int run(const Config& c) {
   };
   md += fmt::format(
       "\n## Panorama: resolution and pixels\n\n"
-      "W: the recommended width, 1.5 texels per output pixel's footprint at the largest "
-      "magnification (output pixels per source radian; the planner's estimate, and beside it "
-      "the largest over every pixel by differences half a pixel across). Mpx: the panorama "
+      "W: the recommended width, 1.5 texels per output pixel's footprint (the frames' bilinear "
+      "filter) at the magnification that 95% of the frame's area stays below (output pixels "
+      "per source radian; beside it the planner's largest, and the largest over every pixel by "
+      "differences half a pixel across: unbounded where the map folds). Mpx: the panorama "
       "pixels inside the mask at W, of a full sphere at W, and of a full sphere at the stitch's "
       "default width {} (the lens' own resolution: the paper's one resolution for every view). "
       "Saved: the mask's pixels against the default.\n\n"
-      "| view | px/rad | dense px/rad | W | Mpx (mask) | Mpx (sphere at W) | Mpx (default) | "
-      "saved |\n|---|---|---|---|---|---|---|---|\n",
+      "| view | px/rad (95%) | largest | dense largest | W | Mpx (mask) | Mpx (sphere at W) | "
+      "Mpx (default) | saved |\n|---|---|---|---|---|---|---|---|---|\n",
       w_default);
   for (const Row& r : rows) {
-    md += fmt::format("| {} | {:.0f} | {:.0f} | {}{} | {} | {} | {} | {:.1f}% |\n", r.view.title,
-                      r.magnification, r.dense_magnification, r.w_rec,
-                      r.clamped ? " (clamped)" : "", mpx(r.px_plan), mpx(r.px_full_w),
+    md += fmt::format("| {} | {:.0f} | {:.3g} | {:.3g} | {}{} | {} | {} | {} | {:.1f}% |\n",
+                      r.view.title, r.magnification, r.max_magnification, r.dense_magnification,
+                      r.w_rec, r.clamped ? " (clamped)" : "", mpx(r.px_plan), mpx(r.px_full_w),
                       mpx(r.px_default), 100.0 * (1.0 - r.px_plan / r.px_default));
   }
   md += fmt::format(

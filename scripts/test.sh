@@ -2,8 +2,9 @@
 # Builds and runs every test: the dev build (-Werror) with the default test set (unit,
 # accuracy, the fast form of the dense sweep), then the same tests under AddressSanitizer and
 # UndefinedBehaviorSanitizer, then the benchmark in its fast form (a smoke run; the committed
-# bench/REPORT.md, bench/RENDER.md, bench/DAEMON.md, bench/SCALE.md and bench/STITCH.md come from
-# the full runs; the stitch bench's fast form runs relcam alone, Hugin being a --bench dependency),
+# bench/REPORT.md, bench/RENDER.md, bench/DAEMON.md, bench/SCALE.md, bench/STITCH.md and
+# bench/SCENE.md come from the full runs; the stitch bench's fast form runs relcam alone, Hugin
+# being a --bench dependency; the scene bench's fails should a render read an uncaptured texel),
 # then a minute of fuzzing the job parser (tests/fuzz/). Slow sweeps:
 # ctest --preset accuracy -L slow.
 set -euo pipefail
@@ -20,6 +21,7 @@ done
 echo "== benchmark (fast form)"
 ./build/dev/bench/relcam_bench --fast --out build/dev/bench-fast
 ./build/dev/bench/relcam_render_bench --fast --out build/dev/bench-fast
+./build/dev/bench/relcam_scene_bench --fast --out build/dev/bench-fast 2>/dev/null
 python3 bench/daemon_bench.py build/dev --fast --out build/dev/bench-fast >/dev/null
 python3 bench/scale_bench.py build/dev --fast --out build/dev/bench-fast >/dev/null
 python3 bench/stitch_bench.py build/dev --fast --no-hugin --out build/dev/bench-fast >/dev/null
