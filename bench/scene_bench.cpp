@@ -11,10 +11,11 @@
 // - panorama: the recommended width W (render/visibility.h) and the pixels inside the mask,
 //   against a full sphere at W and at the stitch's default width (the lens' own resolution);
 // - PSNR against the truth (8 x 8 samples a pixel of the exact map and the exact procedural
-//   grid): renders with 2 x 2 samples a pixel through the renderer's GPU table (its CPU mirror),
-//   each sample bilinear in a grid panorama of width 2W, W, W / 2 and the default width, and in
-//   the W panorama with every texel outside the mask painted magenta (what an uncaptured
-//   direction would show);
+//   grid): renders with 2 x 2 and with 4 x 4 samples a pixel through the renderer's GPU table
+//   (its CPU mirror), each sample bilinear in a grid panorama of width 2W, W, W / 2 and the
+//   default width, or in the exact content itself (the best any panorama could do), and in the
+//   W panorama with every texel outside the mask painted magenta (what an uncaptured direction
+//   would show);
 // - table: the job's table (closed form where one exists, else the reduced ODE, sized to 0.05
 //   output pixels) against the general geodesic tracer (Dormand-Prince 5(4)) at the same
 //   budget, the paper's method; its PSNR cost is the render through the exact map against the
@@ -143,7 +144,7 @@ struct Row {
   double t_plan = 0, t_full = 0;
   double magnification = 0, max_magnification = 0, dense_magnification = 0;
   int w_rec = 0, w_used = 0, w_default = 0;
-  bool clamped = false;
+  bool clamped = false, partial = false;
   double px_plan = 0, px_full_w = 0, px_default = 0;
   /// PSNR (dB) against the truth, renders of 2 x 2 and of 4 x 4 samples a pixel.
   PsnrPair pinf{}, p2{std::nan(""), std::nan("")}, p1{}, ph{}, pd{}, pmask{}, pexact{};
@@ -266,6 +267,7 @@ int run(const Config& c) {
     r.dense_magnification = denseMagnification(f);
     r.w_rec = vis->recommended_width;
     r.clamped = vis->width_clamped;
+    r.partial = vis->width_from_partial_scan;
     r.w_used = std::min(r.w_rec, c.max_measured_width / 64 * 64);
     r.w_default = w_default;
     r.px_full_w = double(r.w_rec) * (r.w_rec / 2);
@@ -388,13 +390,13 @@ int run(const Config& c) {
       "# Model only what a scene needs: what it saves, what it costs\n\n"
       "Measured on {}, {} x {} frames (pinhole, 90 deg across), one frame a view; the rig "
       "{} (lens {:.0f} x {:.1f} deg, overlap 0.25, pan {:.0f} deg/s, tilt {:.0f} deg/s, settle "
-      "{:.2f} s, 0.2 s a shot). Reproduce with\n\n"
+      "{:.2f} s, {:.1f} s a shot). Reproduce with\n\n"
       "    cmake --preset dev && cmake --build build/dev --target relcam_scene_bench\n"
       "    build/dev/bench/relcam_scene_bench --out bench\n\n"
       "Total run time {:.0f} s. What each column means, and the method: the comment at the top "
       "of bench/scene_bench.cpp; docs/planning.md describes the planner.\n\n",
       machine(), c.width, c.height, fs::path(c.rig).filename().string(), rq.hfov_deg, rq.vfov_deg,
-      tm.pan_deg_per_s, tm.tilt_deg_per_s, tm.settle_s, total_s);
+      tm.pan_deg_per_s, tm.tilt_deg_per_s, tm.settle_s, tm.shot_s, total_s);
 
   {
     // The summary: ranges over the views.
@@ -454,7 +456,9 @@ int run(const Config& c) {
       "W: the recommended width, 1.5 texels per output pixel's footprint (the frames' bilinear "
       "filter) at the magnification that 95% of the frame's area stays below (output pixels "
       "per source radian; beside it the planner's largest, and the largest over every pixel by "
-      "differences half a pixel across: unbounded where the map folds). Mpx: the panorama "
+      "differences half a pixel across: unbounded where the map folds). Partial scan: the "
+      "whole sphere was needed, which stops the planner's scan, and W comes from the part "
+      "scanned until then. Mpx: the panorama "
       "pixels inside the mask at W, of a full sphere at W, and of a full sphere at the stitch's "
       "default width {} (the lens' own resolution: the paper's one resolution for every view). "
       "Saved: the mask's pixels against the default.\n\n"
@@ -462,10 +466,11 @@ int run(const Config& c) {
       "Mpx (default) | saved |\n|---|---|---|---|---|---|---|---|---|\n",
       w_default);
   for (const Row& r : rows) {
-    md += fmt::format("| {} | {:.0f} | {:.3g} | {:.3g} | {}{} | {} | {} | {} | {:.1f}% |\n",
+    md += fmt::format("| {} | {:.0f} | {:.3g} | {:.3g} | {}{}{} | {} | {} | {} | {:.1f}% |\n",
                       r.view.title, r.magnification, r.max_magnification, r.dense_magnification,
-                      r.w_rec, r.clamped ? " (clamped)" : "", mpx(r.px_plan), mpx(r.px_full_w),
-                      mpx(r.px_default), 100.0 * (1.0 - r.px_plan / r.px_default));
+                      r.w_rec, r.clamped ? " (clamped)" : "", r.partial ? " (partial scan)" : "",
+                      mpx(r.px_plan), mpx(r.px_full_w), mpx(r.px_default),
+                      100.0 * (1.0 - r.px_plan / r.px_default));
   }
   md += fmt::format(
       "\nWhat the resolution costs. PSNR (dB) against the exact image (8 x 8 samples a pixel of "
@@ -497,7 +502,8 @@ int run(const Config& c) {
   md +=
       "\n## Tables\n\n"
       "The job's table (closed form where one exists, else the reduced ODE, at 0.05 output "
-      "pixels; median of 3 builds) against the general geodesic tracer (Dormand-Prince 5(4)) "
+      "pixels; median of 3 builds) against the general geodesic tracer (Dormand-Prince 5(4); one "
+      "build) "
       "into a table at the same budget, the paper's method. PSNR cost: the render through the "
       "exact map against the one through the job's table, both from the W panorama.\n\n"
       "| view | method | ms | texels | geodesic ms | texels | time saved | PSNR exact map | PSNR "

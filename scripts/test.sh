@@ -21,7 +21,8 @@ done
 echo "== benchmark (fast form)"
 ./build/dev/bench/relcam_bench --fast --out build/dev/bench-fast
 ./build/dev/bench/relcam_render_bench --fast --out build/dev/bench-fast
-./build/dev/bench/relcam_scene_bench --fast --out build/dev/bench-fast 2>/dev/null
+./build/dev/bench/relcam_scene_bench --fast --out build/dev/bench-fast >build/dev/bench-fast/scene.log 2>&1 ||
+  { cat build/dev/bench-fast/scene.log; exit 1; }
 python3 bench/daemon_bench.py build/dev --fast --out build/dev/bench-fast >/dev/null
 python3 bench/scale_bench.py build/dev --fast --out build/dev/bench-fast >/dev/null
 python3 bench/stitch_bench.py build/dev --fast --no-hugin --out build/dev/bench-fast >/dev/null

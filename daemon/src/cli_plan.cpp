@@ -60,8 +60,8 @@ CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
   p->add_option("--look", o.look, "YAW,PITCH[,ROLL]: camera orientation (default 0,0,0)");
   p->add_option("--budget-px", o.budget_px, "geometric error budget, output pixels (0.05)");
   p->add_option("--filter", o.filter,
-                "the render's filter (as render; default bilinear): ssN with N >= 3 needs twice "
-                "the panorama width");
+                "the render's filter (as render; default bilinear; not with a JOB, whose frames "
+                "carry theirs): ssN with N >= 3 needs twice the panorama width");
   p->add_option("--frames", o.frames, "sequence length (0: one frame)")
       ->check(CLI::Range(0, 100000));
   p->add_option("--keyframe", o.keyframe, "sequence keyframes NAME=VALUE@T,... (as render)");
@@ -75,7 +75,8 @@ CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
                 "capture lens pixels across (the --rig camera's): the panorama width it resolves, "
                 "and the field of view that would resolve the recommended one")
       ->check(CLI::Range(16, 65536));
-  p->add_option("--overlap", o.overlap, "field shared by neighbouring shots, [0, 0.9] (0.25)")
+  p->add_option("--overlap", o.overlap,
+                "field shared by neighbouring shots, [0, 0.9] (0.25; a JOB's capture.overlap)")
       ->check(CLI::Range(0.0, 0.9));
   p->add_option("--margin-deg", o.margin_deg,
                 "calibration margin around the sampled directions, deg (0.5)")
@@ -84,7 +85,7 @@ CLI::App* addPlanCommand(CLI::App& app, PlanOptions& o) {
       ->check(CLI::Range(64, 8192));
   p->add_option("--rig", o.rig,
                 "rig config (YAML): the capture-time model (axis speeds, settle time) and the "
-                "lens (its camera's field of view and pixels)");
+                "lens (its camera's field of view and pixels); a JOB's capture.rig by default");
   p->add_option("--scene-depth-m", o.scene_depth_m,
                 "distance of the nearest scene object, metres: estimate the parallax the "
                 "image-based approximation makes there (render/validity.h)")
@@ -135,6 +136,8 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   Expected<std::vector<render::FrameRenderer::Frame>> frames =
       std::vector<render::FrameRenderer::Frame>{};
   std::vector<double> stops_mm;  // the job's dolly stops: the plan is shot at each
+  std::filesystem::path rig_path = o.rig;
+  double overlap = o.overlap;
   if (!o.job.empty()) {
     // The job's own frames, with its keyframes; its paths confined as `relcam run` does.
     daemon::Roots roots;
@@ -144,7 +147,16 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
     if (!resolved) return usage(resolved.error());
     auto job = daemon::loadJob(o.job, *resolved, daemon::JobLimits{});
     if (!job) return usage(job.error());
-    if (job->capture) stops_mm = job->capture->stops_mm;
+    if (!o.filter.empty()) {
+      return usage(Error{ErrorCode::kInvalidArgument,
+                         "--filter: a job's frames carry their own (render.filter)"});
+    }
+    if (job->capture) {
+      // The capture the job would shoot: its rig (unless --rig) and overlap.
+      stops_mm = job->capture->stops_mm;
+      if (rig_path.empty()) rig_path = job->capture->rig;
+      overlap = job->capture->overlap;
+    }
     for (int k = 0; k < job->frames; ++k) {
       auto f = job->frameAt(k);
       if (!f) return usage(f.error());
@@ -153,7 +165,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   } else {
     auto base = viewFrame(o);
     if (!base) return usage(base.error());
-    auto filter = render::parseFilter(o.filter);
+    auto filter = render::parseFilter(o.filter.empty() ? "bilinear" : o.filter);
     if (!filter) return usage(filter.error());
     base->settings.filter = *filter;
     std::optional<render::Keyframes> keys;
@@ -168,9 +180,9 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   rig::CaptureTimeModel tm;
   std::string model = "default";
   double lens_hfov = 60.0, lens_vfov = 45.0;
-  int lens_width = 0;  // pixels across; 0: unknown
-  if (!o.rig.empty()) {
-    auto rc = rig::loadRigConfig(o.rig);
+  int lens_width = 0, lens_height = 0;  // pixels; 0: unknown
+  if (!rig_path.empty()) {
+    auto rc = rig::loadRigConfig(rig_path);
     if (!rc) return usage(rc.error());
     if (rc->mount.pan.max_speed > 0) tm.pan_deg_per_s = rc->mount.pan.max_speed;
     if (rc->mount.tilt.max_speed > 0) tm.tilt_deg_per_s = rc->mount.tilt.max_speed;
@@ -178,12 +190,14 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
       tm.dolly_mm_per_s = rc->mount.dolly->max_speed;
     }
     tm.settle_s = std::chrono::duration<double>(rc->mount.settle).count();
-    model = o.rig;
+    model = rig_path.string();
     lens_hfov = rc->camera.hfov_deg;
-    lens_vfov = rig::verticalFov(rc->camera.hfov_deg, rc->camera.width, rc->camera.height);
     lens_width = rc->camera.width;
+    lens_height = rc->camera.height;
   }
   if (o.lens_hfov_deg > 0) lens_hfov = o.lens_hfov_deg;
+  // The rig camera's aspect for its own or an overridden horizontal field.
+  if (lens_height > 0) lens_vfov = rig::verticalFov(lens_hfov, lens_width, lens_height);
   if (o.lens_vfov_deg > 0) lens_vfov = o.lens_vfov_deg;
   if (o.lens_width_px > 0) lens_width = o.lens_width_px;
 
@@ -198,7 +212,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
   rig::PlanRequest rq;
   rq.hfov_deg = lens_hfov;
   rq.vfov_deg = lens_vfov;
-  rq.overlap = o.overlap;
+  rq.overlap = overlap;
   rq.dolly_stops_mm = stops_mm;
   auto full = rig::CapturePlan::make(rq);
   if (!full) return usage(full.error());
@@ -247,7 +261,7 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
                        {"tilt_deg_per_s", tm.tilt_deg_per_s},
                        {"settle_s", tm.settle_s},
                        {"shot_s", tm.shot_s}};
-    j["lens"] = {{"hfov_deg", lens_hfov}, {"vfov_deg", lens_vfov}, {"overlap", o.overlap}};
+    j["lens"] = {{"hfov_deg", lens_hfov}, {"vfov_deg", lens_vfov}, {"overlap", overlap}};
     j["panorama"] = {{"width", w}, {"height", w / 2}};
     if (lens_width > 0) {
       j["lens"]["width_px"] = lens_width;
@@ -273,11 +287,14 @@ int runPlan(const PlanOptions& o, std::ostream& out, std::ostream& err) {
              t_plan, t_full, model, tm.pan_deg_per_s, tm.tilt_deg_per_s, tm.settle_s, tm.shot_s);
   fmt::print(
       out,
-      "panorama:  {} x {} recommended{} (magnification {:.1f} px/rad over 95% of the frames' "
+      "panorama:  {} x {} recommended{}{} (magnification {:.1f} px/rad over 95% of the frames' "
       "area, largest {:.1f} at yaw {:.1f}, pitch {:.1f} deg; {:g} texels a pixel's "
       "footprint for the filter)\n",
-      w, w / 2, vis->width_clamped ? " (clamped)" : "", vis->sizing_magnification,
-      vis->max_magnification, radToDeg(at.yaw), radToDeg(at.pitch), vis->texels_per_footprint);
+      w, w / 2, vis->width_clamped ? " (clamped)" : "",
+      vis->width_from_partial_scan ? " (from the part scanned before the whole sphere was needed)"
+                                   : "",
+      vis->sizing_magnification, vis->max_magnification, radToDeg(at.yaw), radToDeg(at.pitch),
+      vis->texels_per_footprint);
   if (lens_width > 0) {
     fmt::print(out, "lens:      {}\n", lensAdvice(w, lens_hfov, lens_width));
   }

@@ -13,7 +13,7 @@ namespace relcam::cli::detail {
 struct PlanOptions {
   MetricOptions metric;
   std::string axis = "0,0", boost, camera = "pinhole", size = "1280x720", look = "0,0,0", keyframe,
-              filter = "bilinear", rig, mask_png, plan_json, job;
+              filter, rig, mask_png, plan_json, job;  // filter: empty is bilinear
   double fov_deg = 90.0, budget_px = 0.05;
   int frames = 0;
   /// 0: the rig's camera with --rig, else 60 x 45 deg and no pixel count.

@@ -177,10 +177,12 @@ Image makeGridPanorama(int width, const GridSpec& spec, int samples_per_axis) {
       }
     }
   };
-  const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, height);
-  std::vector<std::jthread> pool;
-  for (int t = 0; t < threads; ++t) {
-    pool.emplace_back(rows, height * t / threads, height * (t + 1) / threads);
+  {
+    const int threads = std::clamp(int(std::thread::hardware_concurrency()), 1, height);
+    std::vector<std::jthread> pool;  // joined at the end of this block, before `img` moves
+    for (int t = 0; t < threads; ++t) {
+      pool.emplace_back(rows, height * t / threads, height * (t + 1) / threads);
+    }
   }
   return img;
 }

@@ -99,6 +99,7 @@ nlohmann::json Visibility::summaryJson() const {
           {"recommended_width", recommended_width},
           {"texels_per_footprint", texels_per_footprint},
           {"width_clamped", width_clamped},
+          {"width_from_partial_scan", width_from_partial_scan},
           {"largest_radius_deg", radToDeg(largest_radius_rad)},
           {"ms", ms}};
 }
@@ -281,6 +282,9 @@ Expected<Visibility> computeVisibility(const std::vector<FrameRenderer::Frame>& 
   mk.r0 = std::max(mk.margin, mk.tau / 4);
 
   double needed = 0.0;  // the largest magnification times its frame's k
+  // The scan stops once the whole sphere is needed (the rest would only refine leaves along the
+  // shadow's rim: 4 s instead of 0.07 s for a 160 x 90 frame); the width is then sized from
+  // what was scanned (Visibility::width_from_partial_scan).
   for (std::size_t k = 0; k < frames.size() && !v.full_sphere; ++k) {
     auto map = FrameMap::make(frames[k]);
     if (!map) return fail(map.error().code, fmt::format("frame {}: {}", k, map.error().message));
@@ -328,6 +332,7 @@ Expected<Visibility> computeVisibility(const std::vector<FrameRenderer::Frame>& 
 
   if (v.full_sphere) {
     v.mask.fill(true);
+    v.width_from_partial_scan = true;
   } else {
     for (std::size_t k = 0; k < mk.buckets.size(); ++k) {
       if (mk.buckets[k].none()) continue;

@@ -173,7 +173,7 @@ TEST(Visibility, RecommendedResolutionIsWhereThePanoramaStopsLimiting) {
   ASSERT_FALSE(v->width_clamped);
   const double flat_px_per_rad = f.settings.camera.focalPx();
   EXPECT_GT(v->sizing_magnification, 1.5 * flat_px_per_rad);  // magnified: above the flat need
-  // The width follows the magnification of all but 1% of the frame: 2 pi k m, k texels per
+  // The width follows the magnification of all but 5% of the frame: 2 pi k m, k texels per
   // footprint; the largest (at the corners) is a little more.
   EXPECT_NEAR(w, 2 * std::numbers::pi * 1.5 * v->sizing_magnification, 64);
   EXPECT_GT(v->max_magnification, v->sizing_magnification);

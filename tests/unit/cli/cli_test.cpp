@@ -270,6 +270,18 @@ TEST(CliPlan, SaysWhetherTheLensResolvesTheRecommendedWidth) {
                           "--lens-hfov", "70", "--lens-width", "1280"});
   ASSERT_EQ(small.rc, 0) << small.err;
   EXPECT_THAT(small.out, HasSubstr("keeps every detail"));
+  // The render's filter sets the texels a footprint: ss4 needs twice the width.
+  const auto ss4 = run({"plan", "--metric", "alcubierre", "--v", "5", "--size", "160x90",
+                        "--filter", "ss4", "--json"});
+  const auto bil =
+      run({"plan", "--metric", "alcubierre", "--v", "5", "--size", "160x90", "--json"});
+  ASSERT_EQ(ss4.rc, 0) << ss4.err;
+  ASSERT_EQ(bil.rc, 0) << bil.err;
+  const auto j4 = nlohmann::json::parse(ss4.out), j1 = nlohmann::json::parse(bil.out);
+  EXPECT_EQ(j4.at("texels_per_footprint").get<double>(), 3.0);
+  EXPECT_EQ(j1.at("texels_per_footprint").get<double>(), 1.5);
+  EXPECT_NEAR(j4.at("panorama").at("width").get<int>(),
+              2 * j1.at("panorama").at("width").get<int>(), 64);
   // Without a pixel count there is no advice.
   const auto none = run({"plan", "--metric", "alcubierre", "--v", "5", "--size", "160x90"});
   ASSERT_EQ(none.rc, 0) << none.err;

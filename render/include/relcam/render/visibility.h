@@ -78,6 +78,9 @@ struct Visibility {
   int recommended_width = 0;          ///< equirect panorama width (height = width / 2)
   double texels_per_footprint = 0.0;  ///< the largest k of the frames'
   bool width_clamped = false;
+  /// The whole sphere was needed, which stops the scan: the width is sized from the frames and
+  /// rows scanned until then (the first frame's rows up to the shadow's rim, say).
+  bool width_from_partial_scan = false;
   std::size_t frames = 0, samples = 0, escaped = 0;
   double largest_radius_rad = 0.0;  ///< largest marking radius used (margins included)
   double ms = 0.0;
