@@ -648,7 +648,11 @@ Expected<AberrationTable> AberrationTable::parse(std::span<const std::byte> byte
     get(pad, 6);
     if (status > 2 || s.log_coord > 1) return corrupt(fmt::format("segment {}: bad flags", k));
     s.status = static_cast<RayStatus>(status);
-    if (!(s.begin == prev_end && s.end > s.begin && s.end <= kPi)) {
+    // A status that holds at pi alone (the warp just above light speed is trapped only there)
+    // is the one segment of no width.
+    const bool point_at_pi =
+        s.begin == kPi && s.end == kPi && s.status != RayStatus::kEscaped && k + 1 == nseg;
+    if (!(s.begin == prev_end && (s.end > s.begin || point_at_pi) && s.end <= kPi)) {
       return corrupt(fmt::format("segment {}: range [{}, {}] does not continue at {}", k, s.begin,
                                  s.end, prev_end));
     }

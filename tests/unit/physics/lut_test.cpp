@@ -122,6 +122,21 @@ TEST(Lut, WarpJustAboveLightSpeedIsTrappedOnlyAtPi) {
     EXPECT_EQ(t->eval(M_PI).status, RayStatus::kTrapped);
     const double th = t->segments()[0].end - 1e-6;
     EXPECT_NEAR(t->eval(th).theta_src, m->eval(th).theta_src, 1e-5) << v;
+    // The table reads back (a trapped point at pi once made the file unreadable: relcam lut
+    // wrote what relcam lut --info refused, and the table cache rebuilt it every time).
+    auto back = AberrationTable::parse(t->serialize());
+    ASSERT_TRUE(back) << v << ": " << back.error().describe();
+    EXPECT_EQ(back->segments().size(), t->segments().size());
+  }
+  for (double v : {1.01}) {  // the warp ramp's frame 6 at a 1080p budget: [pi, pi] trapped
+    auto m = mapOf(MetricKind::kAlcubierre, v);
+    LutBuildOptions o;
+    o.budget_rad = 2.05e-5;
+    auto t = AberrationTable::build(*m, o);
+    ASSERT_TRUE(t) << t.error().describe();
+    auto back = AberrationTable::parse(t->serialize());
+    ASSERT_TRUE(back) << back.error().describe();
+    EXPECT_EQ(back->eval(M_PI).status, RayStatus::kTrapped);
   }
 }
 
