@@ -35,6 +35,7 @@ add_library(relcam_render
   src/gl_egl.cpp
   src/gl_platform.cpp
   src/pipeline.cpp
+  src/tables.cpp
   src/keyframes.cpp
   src/movie.cpp
   src/validity.cpp

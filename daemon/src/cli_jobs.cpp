@@ -329,13 +329,15 @@ int runForeground(const JobCliOptions& o, std::ostream& out, std::ostream& err) 
     return 1;
   }
   if (!o.quiet) {
-    fmt::print(err,
-               "relcam run: {} frames in {:.1f} s (render {:.1f} s, tables {:.2f} s: {} built, {} "
-               "cached{}{})\n",
-               r->frames_done, r->total_ms / 1e3, r->render_ms / 1e3, r->table_ms / 1e3,
-               r->tables_built, r->tables_loaded,
-               r->movie_ms > 0 ? fmt::format(", movie {:.1f} s", r->movie_ms / 1e3) : "",
-               r->resumed_from > 0 ? fmt::format(", resumed at frame {}", r->resumed_from) : "");
+    fmt::print(
+        err,
+        "relcam run: {} frames in {:.1f} s (render {:.1f} s, tables {:.2f} s: {} built, {} "
+        "cached{}{}{})\n",
+        r->frames_done, r->total_ms / 1e3, r->render_ms / 1e3, r->table_ms / 1e3, r->tables_built,
+        r->tables_loaded,
+        r->tables_interpolated > 0 ? fmt::format(", {} interpolated", r->tables_interpolated) : "",
+        r->movie_ms > 0 ? fmt::format(", movie {:.1f} s", r->movie_ms / 1e3) : "",
+        r->resumed_from > 0 ? fmt::format(", resumed at frame {}", r->resumed_from) : "");
   }
   fmt::print(out, "{}\n", ro.out_dir.string());
   return 0;

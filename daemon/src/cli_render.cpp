@@ -73,6 +73,11 @@ void addViewOptions(CLI::App* r, RenderOptions& o) {
                 "nearest | bilinear (default) | trilinear | footprint[N] | ssN (N x N samples)");
   r->add_option("--budget-px", o.budget_px,
                 "geometric error budget in output pixels (default 0.05): sizes the table");
+  r->add_option("--tables", o.tables,
+                "a sequence's tables: auto (default: one parameter varied is served by mixes of "
+                "some of its tables where they meet the budget, docs/planning.md section 7) | "
+                "per-frame (one table a distinct parameter set)")
+      ->check(CLI::IsMember({"auto", "per-frame"}));
   r->add_option("--backend", o.backend,
                 "gl (OpenGL: OSMesa, or EGL on a GPU, see --gl-platform; default) | cpu (the "
                 "reference renderer)");
@@ -265,6 +270,31 @@ int runRender(const RenderOptions& o, std::ostream& out, std::ostream& err) {
       return 1;
     }
     movie.emplace(std::move(*m));
+  }
+  // The sequence's tables first: one parameter varied smoothly is served by a sweep's mixes.
+  if (o.tables == "auto") {
+    std::vector<render::FrameRenderer::Frame> all;
+    for (int k = 0; k < o.frames; ++k) {
+      render::FrameRenderer::Frame f = base->frame;
+      const double t = o.frames > 1 ? double(k) / (o.frames - 1) : 0.0;
+      if (keys) {
+        if (auto ok = render::applyKeyframes(*keys, t, f); !ok) {
+          fmt::print(err, "relcam render: frame {}: {}\n", k, ok.error().describe());
+          return 2;
+        }
+      }
+      all.push_back(std::move(f));
+    }
+    auto tables = (*renderer)->planTables(all, [&](int done, int total) {
+      if (!o.quiet && (done * 4 / total != (done - 1) * 4 / total || done == total)) {
+        fmt::print(err, "relcam render: tables: {} of at most {} built\n", done, total);
+      }
+    });
+    if (!tables) {
+      fmt::print(err, "relcam render: {}\n", tables.error().describe());
+      return 1;
+    }
+    if (!o.quiet) fmt::print(err, "relcam render: tables {}\n", tables->describe());
   }
   std::future<Expected<void>> pending;
   auto finishPending = [&]() -> bool {

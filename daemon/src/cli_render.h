@@ -12,7 +12,8 @@ struct RenderOptions {
   MetricOptions metric;
   std::string panorama, axis = "0,0", boost, camera = "pinhole", size = "1280x720", look = "0,0,0",
                         filter = "bilinear", out, keyframe, movie, backend = "gl",
-                        tone_map = "clamp", no_source = "0,0,0", gl_platform = "auto";
+                        tone_map = "clamp", no_source = "0,0,0", gl_platform = "auto",
+                        tables = "auto";
   double fov_deg = 90.0, budget_px = 0.05, exposure = 0.0, fps = 30.0;
   int frames = 0, samples = 4, threads = 0, egl_device = -1;
   bool quiet = false, doppler = false, no_searchlight = false;

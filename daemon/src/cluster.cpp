@@ -415,12 +415,24 @@ Expected<PrepareResult> prepare(const fs::path& out_dir,
     return res;
   }
   const fs::path tables = clusterDir(out_dir) / "tables";
+  // The plan's tables first (each task makes the same plan from them), then each frame's own
+  // where the plan does not serve it.
+  auto plan = planJobTables(*job, tables);
+  if (!plan) return std::unexpected(plan.error());
+  res.built += plan->report.built - plan->report.loaded;
+  res.loaded += plan->report.loaded;
+  res.interpolated = plan->report.interpolated;
+  if (plan->report.choice != "single") say(log, "tables: " + plan->report.describe());
   std::set<std::string> seen;
   for (int k = 0; k < job->frames; ++k) {
     auto f = job->frameAt(k);
     if (!f) return std::unexpected(f.error());
     const double budget = render::cameraBudgetRad(f->settings.camera, f->budget_px);
     if (!seen.insert(render::tableCacheName(f->view.metric, f->method, budget)).second) continue;
+    if (plan->sweep && plan->sweep->at(f->view.metric, f->method, budget)) {
+      ++res.tables;
+      continue;
+    }
     render::TableReport rep;
     auto t = render::makeGpuTable(f->view.metric, f->method, budget, tables, &rep);
     if (!t) {
@@ -432,9 +444,10 @@ Expected<PrepareResult> prepare(const fs::path& out_dir,
     (rep.cached ? res.loaded : res.built) += 1;
   }
   res.ms = msSince(t0);
-  say(log, fmt::format("{} distinct maps for {} frames: {} tables built, {} already there, "
-                       "{:.1f} s",
-                       res.tables, job->frames, res.built, res.loaded, res.ms / 1e3));
+  say(log,
+      fmt::format("{} distinct maps for {} frames: {} tables built, {} already there, "
+                  "{} mixed from two, {:.1f} s",
+                  res.tables, job->frames, res.built, res.loaded, res.interpolated, res.ms / 1e3));
   return res;
 }
 

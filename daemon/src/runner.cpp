@@ -133,8 +133,12 @@ class FrameWriter {
     render_ms_ += msSince(t0);
     const std::string table_key = rep.table.param_hash + rep.table.method;
     if (!rep.table.param_hash.empty() && table_key != last_table_) {
-      (rep.table.cached ? tables_loaded_ : tables_built_) += 1;
-      table_ms_ += rep.table.table_ms + rep.table.resample_ms;
+      if (rep.table.interpolated) {
+        ++tables_interpolated_;
+      } else if (!rep.table.planned) {  // a plan's tables are counted by the plan
+        (rep.table.cached ? tables_loaded_ : tables_built_) += 1;
+        table_ms_ += rep.table.table_ms + rep.table.resample_ms;
+      }
       last_table_ = table_key;
     }
     const auto meta = frameMetadata(job_, *f, rep, k, date_time_, at);
@@ -152,6 +156,7 @@ class FrameWriter {
     r.table_ms += table_ms_;
     r.tables_built += tables_built_;
     r.tables_loaded += tables_loaded_;
+    r.tables_interpolated += tables_interpolated_;
   }
 
  private:
@@ -162,8 +167,26 @@ class FrameWriter {
   std::string date_time_;
   std::string last_table_;
   double render_ms_ = 0.0, table_ms_ = 0.0;
-  int tables_built_ = 0, tables_loaded_ = 0;
+  int tables_built_ = 0, tables_loaded_ = 0, tables_interpolated_ = 0;
 };
+
+/// Plans the job's tables (planJobTables) and adds the plan's cost to the result.
+template <typename Result>
+Expected<std::shared_ptr<const render::TableSweep>> planTablesInto(const Job& job,
+                                                                   const RunOptions& o,
+                                                                   Result& res) {
+  auto plan = planJobTables(job, o.table_cache);
+  if (!plan) return std::unexpected(plan.error());
+  const render::SweepReport& r = plan->report;
+  res.tables = tablePlanJson(r);
+  if (plan->sweep) {
+    res.table_ms += r.build_ms;
+    res.tables_built += r.built - r.loaded;
+    res.tables_loaded += r.loaded;
+  }
+  if (o.log && r.choice != "single") o.log("tables: " + r.describe());
+  return plan->sweep;
+}
 
 }  // namespace
 
@@ -187,12 +210,56 @@ Expected<render::FrameRenderer*> RendererCache::get(const Job& job, const std::s
   return renderer_.get();
 }
 
+Expected<render::SequenceTables> planJobTables(const Job& job, const fs::path& table_cache) {
+  if (job.backend != render::Backend::kGl) {
+    render::SequenceTables none;
+    none.report.choice = "per-frame";
+    none.report.reason = "the CPU reference builds its maps per frame";
+    return none;
+  }
+  std::vector<render::FrameRenderer::Frame> frames;
+  frames.reserve(std::size_t(std::max(job.frames, 0)));
+  for (int k = 0; k < job.frames; ++k) {
+    auto f = job.frameAt(k);
+    if (!f) return std::unexpected(f.error());
+    frames.push_back(std::move(*f));
+  }
+  render::TableSweep::Options so;
+  so.cache_dir = table_cache;
+  return render::planSequenceTables(render::sequenceTableKeys(frames), so);
+}
+
+nlohmann::json tablePlanJson(const render::SweepReport& r) {
+  nlohmann::json j = {{"choice", r.choice}, {"distinct", r.distinct}, {"summary", r.describe()}};
+  if (!r.parameter.empty()) j["parameter"] = r.parameter;
+  if (r.choice == "interpolated" || (r.choice == "per-frame" && r.built > 0)) {
+    j["range"] = {r.lo, r.hi};
+    j["built"] = r.built;
+    j["loaded"] = r.loaded;
+    j["interpolated"] = r.interpolated;
+    j["checks"] = r.checks;
+    j["build_ms"] = r.build_ms;
+    j["per_frame_estimate_ms"] = r.per_frame_estimate_ms;
+    j["budget_rad"] = r.budget_rad;
+    j["worst_check_rad"] = r.worst_check_rad;
+  }
+  if (!r.reason.empty()) j["reason"] = r.reason;
+  return j;
+}
+
 nlohmann::json RunResult::toJson() const {
-  nlohmann::json j = {{"completed", completed},         {"frames_done", frames_done},
-                      {"resumed_from", resumed_from},   {"tables_built", tables_built},
-                      {"tables_loaded", tables_loaded}, {"render_ms", render_ms},
-                      {"table_ms", table_ms},           {"movie_ms", movie_ms},
-                      {"total_ms", total_ms},           {"outputs", outputs}};
+  nlohmann::json j = {{"completed", completed},
+                      {"frames_done", frames_done},
+                      {"resumed_from", resumed_from},
+                      {"tables_built", tables_built},
+                      {"tables_loaded", tables_loaded},
+                      {"tables_interpolated", tables_interpolated},
+                      {"render_ms", render_ms},
+                      {"table_ms", table_ms},
+                      {"movie_ms", movie_ms},
+                      {"total_ms", total_ms},
+                      {"outputs", outputs}};
+  if (!tables.is_null()) j["tables"] = tables;
   if (!stitch.is_null()) {
     j["capture"] = {{"shots", shots_total},
                     {"captured", shots_captured},
@@ -244,14 +311,17 @@ bool frameOnDisk(const Job& job, const fs::path& dir, int k) {
 }
 
 nlohmann::json RangeResult::toJson() const {
-  return {{"completed", completed},
-          {"rendered", rendered},
-          {"skipped", skipped},
-          {"tables_built", tables_built},
-          {"tables_loaded", tables_loaded},
-          {"render_ms", render_ms},
-          {"table_ms", table_ms},
-          {"total_ms", total_ms}};
+  nlohmann::json j = {{"completed", completed},
+                      {"rendered", rendered},
+                      {"skipped", skipped},
+                      {"tables_built", tables_built},
+                      {"tables_loaded", tables_loaded},
+                      {"tables_interpolated", tables_interpolated},
+                      {"render_ms", render_ms},
+                      {"table_ms", table_ms},
+                      {"total_ms", total_ms}};
+  if (!tables.is_null()) j["tables"] = tables;
+  return j;
 }
 
 Expected<RangeResult> renderFrameRange(const Job& job, int begin, int end, const RunOptions& o,
@@ -271,6 +341,7 @@ Expected<RangeResult> renderFrameRange(const Job& job, int begin, int end, const
   RangeResult res;
   std::optional<FrameWriter> writer;
   RendererCache local;
+  std::shared_ptr<const render::TableSweep> plan;
   for (int k = begin; k < end; ++k) {
     if (o.should_stop && o.should_stop()) {
       res.total_ms = msSince(t_start);
@@ -286,6 +357,9 @@ Expected<RangeResult> renderFrameRange(const Job& job, int begin, int end, const
         if (!hash) return std::unexpected(hash.error());
         auto renderer = openRenderer(job, *hash, o, local);
         if (!renderer) return std::unexpected(renderer.error());
+        auto planned = planTablesInto(job, o, res);
+        if (!planned) return std::unexpected(planned.error());
+        (*renderer)->setTablePlan(*planned);
         writer.emplace(job, **renderer, o.out_dir);
       }
       if (auto ok = writer->write(k); !ok) return std::unexpected(ok.error());
@@ -537,6 +611,8 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
     RendererCache local;
     std::optional<FrameWriter> writer;
     std::optional<std::size_t> writer_stop;  // the stop `writer` renders from
+    auto plan = planTablesInto(job, o, res);
+    if (!plan) return std::unexpected(plan.error());
     for (int k = start; k < job.frames; ++k) {
       if (o.should_stop && o.should_stop()) {
         res.frames_done = k;
@@ -556,6 +632,7 @@ Expected<RunResult> runJob(const Job& job_in, const RunOptions& o) {
         if (!h) return std::unexpected(h.error());
         auto renderer = openRenderer(sj, *h, o, local);
         if (!renderer) return std::unexpected(renderer.error());
+        (*renderer)->setTablePlan(*plan);
         writer.emplace(sj, **renderer, o.out_dir, date_time);
         writer_stop = i;
         if (several) {

@@ -81,76 +81,6 @@ double cameraBudgetRad(const OutputCamera& camera, double budget_px) {
   return physics::pixelBudgetToRadians(budget_px, fov, camera.width);
 }
 
-std::string tableCacheName(const physics::MetricParams& params, physics::MapMethod method,
-                           double budget_rad) {
-  const std::string key = fmt::format("{}|{}|{:.17g}|lut-v1", params.describe(),
-                                      physics::mapMethodName(method), budget_rad);
-  return fmt::format("{:016x}.lut", XXH3_64bits(key.data(), key.size()));
-}
-
-Expected<GpuTable> makeGpuTable(const physics::MetricParams& params, physics::MapMethod method,
-                                double budget_rad, TableReport* report) {
-  return makeGpuTable(params, method, budget_rad, std::filesystem::path(), report);
-}
-
-Expected<GpuTable> makeGpuTable(const physics::MetricParams& params, physics::MapMethod method,
-                                double budget_rad, const std::filesystem::path& cache_dir,
-                                TableReport* report) {
-  TableReport rep;
-  if (params.kind == physics::MetricKind::kMinkowski) {
-    rep.method = "closed-form (shader)";
-    if (report) *report = rep;
-    return specialRelativityGpuTable(params.beta);
-  }
-  auto t0 = Clock::now();
-  physics::LutBuildOptions bo;
-  bo.budget_rad = budget_rad / 2.0;
-  std::optional<physics::AberrationTable> table;
-  const std::filesystem::path cache_file =
-      cache_dir.empty() ? std::filesystem::path()
-                        : cache_dir / tableCacheName(params, method, budget_rad);
-  if (!cache_file.empty()) {
-    std::error_code ec;
-    if (std::filesystem::exists(cache_file, ec)) {
-      auto loaded = physics::AberrationTable::load(cache_file);
-      // A file that fails its own checks (torn, corrupt, another version) is rebuilt.
-      if (loaded && loaded->info().params.describe() == params.describe() &&
-          loaded->info().options.budget_rad == bo.budget_rad) {
-        table.emplace(std::move(*loaded));
-        rep.cached = true;
-        // Its last use, for relcamd's least-recently-used pruning (daemon/cache.h).
-        std::filesystem::last_write_time(cache_file, std::filesystem::file_time_type::clock::now(),
-                                         ec);
-      }
-    }
-  }
-  if (!table) {
-    const double tol = physics::toleranceForBudget(bo.budget_rad);
-    auto map = physics::makeAberrationMap(params, method, tol);
-    if (!map) return std::unexpected(map.error());
-    auto built = physics::AberrationTable::build(**map, bo);
-    if (!built) return std::unexpected(built.error());
-    table.emplace(std::move(*built));
-    if (!cache_file.empty()) {
-      std::error_code ec;
-      std::filesystem::create_directories(cache_dir, ec);
-      if (auto ok = table->save(cache_file); !ok) return std::unexpected(ok.error());
-    }
-  }
-  rep.table_ms = msSince(t0);
-  rep.method = table->info().method;
-  rep.table_error_rad = table->info().max_error_rad;
-  rep.param_hash = table->info().param_hash;
-  t0 = Clock::now();
-  auto gpu = buildGpuTable(*table, budget_rad / 2.0);
-  if (!gpu) return std::unexpected(gpu.error());
-  rep.resample_ms = msSince(t0);
-  rep.gpu_error_rad = gpu->max_error_rad;
-  rep.texels = gpu->texelCount();
-  if (report) *report = rep;
-  return gpu;
-}
-
 Expected<PolarMap> makeReferenceMap(const physics::MetricParams& params, physics::MapMethod method,
                                     double budget_rad) {
   const bool closed = params.kind != physics::MetricKind::kAlcubierre;
@@ -240,10 +170,16 @@ Expected<Image> FrameRenderer::render(const Frame& f, FrameReport* report) {
     const std::string key = fmt::format("{}|{}|{:.6g}", f.view.metric.describe(),
                                         physics::mapMethodName(f.method), budget);
     if (key != cached_key_) {
-      auto table =
-          makeGpuTable(f.view.metric, f.method, budget, options_.table_cache_dir, &cached_report_);
-      if (!table) return std::unexpected(table.error());
-      cached_table_ = std::move(*table);
+      std::optional<GpuTable> planned;
+      if (sweep_) planned = sweep_->at(f.view.metric, f.method, budget, &cached_report_);
+      if (planned) {
+        cached_table_ = std::move(*planned);
+      } else {
+        auto table = makeGpuTable(f.view.metric, f.method, budget, options_.table_cache_dir,
+                                  &cached_report_);
+        if (!table) return std::unexpected(table.error());
+        cached_table_ = std::move(*table);
+      }
       cached_key_ = key;
     }
     rep.table = cached_report_;
@@ -256,6 +192,34 @@ Expected<Image> FrameRenderer::render(const Frame& f, FrameReport* report) {
   rep.total_ms = msSince(t0);
   if (report) *report = rep;
   return out;
+}
+
+Expected<SweepReport> FrameRenderer::planTables(const std::vector<Frame>& frames,
+                                                const std::function<void(int, int)>& progress) {
+  sweep_.reset();
+  cached_key_.clear();
+  SweepReport none;
+  if (options_.backend == Backend::kCpu) {
+    none.choice = "per-frame";
+    none.reason = "the CPU reference builds its maps per frame";
+    return none;
+  }
+  TableSweep::Options o;
+  o.cache_dir = options_.table_cache_dir;
+  o.progress = progress;
+  auto planned = planSequenceTables(sequenceTableKeys(frames), o);
+  if (!planned) return std::unexpected(planned.error());
+  sweep_ = std::move(planned->sweep);
+  return planned->report;
+}
+
+std::vector<SequenceFrameKey> sequenceTableKeys(const std::vector<FrameRenderer::Frame>& frames) {
+  std::vector<SequenceFrameKey> keys;
+  keys.reserve(frames.size());
+  for (const FrameRenderer::Frame& f : frames) {
+    keys.push_back({f.view.metric, f.method, cameraBudgetRad(f.settings.camera, f.budget_px)});
+  }
+  return keys;
 }
 
 Metadata frameMetadata(const FrameRenderer::Frame& f, const FrameRenderer::FrameReport& rep,

@@ -128,6 +128,11 @@ GpuTable specialRelativityGpuTable(double beta) {
 }
 
 Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table, double budget_rad) {
+  return buildGpuTable(table, budget_rad, {});
+}
+
+Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table, double budget_rad,
+                                 std::span<const int> min_counts) {
   if (!(budget_rad > 0.0)) {
     return fail(ErrorCode::kInvalidArgument, "GPU table budget must be positive");
   }
@@ -139,6 +144,7 @@ Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table, double b
   }
   GpuTable out;
   out.budget_rad = budget_rad;
+  std::size_t run_index = 0;  // escaped runs so far (min_counts' index)
   for (const physics::LutSegment& ls : segs) {
     GpuSegment g;
     g.c_lo = std::cos(ls.end);
@@ -193,7 +199,9 @@ Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table, double b
       };
       std::vector<float> tex;
       double err = 0, lerr = 0, prev_err = HUGE_VAL;
-      for (int n = 33;; n = 2 * n - 1) {
+      const int n0 = run_index < min_counts.size() ? std::max(min_counts[run_index], 33) : 33;
+      ++run_index;
+      for (int n = n0;; n = 2 * n - 1) {
         const double step = (hi - lo) / (n - 1);
         tex.assign(std::size_t(n) * 4, 0.0f);
         for (int i = 0; i < n; ++i) {
@@ -226,7 +234,7 @@ Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table, double b
         // Linear interpolation converges as h^2: an error that no longer falls (by 1.5x per
         // doubling) marks a jump the table cannot resolve (the warp at v = 1 near pi); stop and
         // report it rather than grow without end.
-        const bool stalled = n > 1025 && err > budget_rad && err > prev_err / 1.5;
+        const bool stalled = n > std::max(1025, n0) && err > budget_rad && err > prev_err / 1.5;
         prev_err = err;
         if (ok || stalled || 2 * n - 1 > kMaxGpuTexels / 4 ||
             out.texels.size() / 4 + std::size_t(2 * n) > std::size_t(kMaxGpuTexels)) {
@@ -247,6 +255,11 @@ Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table, double b
     return fail(ErrorCode::kUnsupported,
                 fmt::format("the table needs {} texel runs; the shader takes at most {}",
                             out.segments.size(), kMaxGpuSegments));
+  }
+  if (out.texels.size() / 4 > std::size_t(kMaxGpuTexels)) {  // min_counts beyond the buffer
+    return fail(ErrorCode::kUnsupported,
+                fmt::format("the table needs {} texels; the shader takes at most {}",
+                            out.texels.size() / 4, kMaxGpuTexels));
   }
   return out;
 }
@@ -329,6 +342,114 @@ SourceSample evalGpuTable(const GpuTable& t, const ViewSpec& spec, const MetricF
   s.direction = (g.A * f.a + g.P * tv + g.Q * f.a.cross(tv)).normalized();
   s.freq_ratio = std::exp(g.log_ratio) * bd.doppler;
   return s;
+}
+
+std::vector<int> gpuRunCounts(const GpuTable& t) {
+  std::vector<int> counts;
+  for (const GpuSegment& s : t.segments) {
+    if (s.status == RayStatus::kEscaped) counts.push_back(s.count);
+  }
+  return counts;
+}
+
+bool sameGpuLayout(const GpuTable& a, const GpuTable& b, bool counts_too) {
+  if (a.sr_beta.has_value() != b.sr_beta.has_value() || a.segments.size() != b.segments.size()) {
+    return false;
+  }
+  for (std::size_t k = 0; k < a.segments.size(); ++k) {
+    const GpuSegment &x = a.segments[k], &y = b.segments[k];
+    // The log edge's pole (the shader's branch) must be the same on both sides.
+    if (x.status != y.status || x.coord != y.coord || (x.c_edge < 0.0) != (y.c_edge < 0.0) ||
+        (counts_too && (x.count != y.count || x.first != y.first))) {
+      return false;
+    }
+  }
+  return !counts_too || a.texels.size() == b.texels.size();
+}
+
+GpuTable mixGpuTables(const GpuTable& a, const GpuTable& b, double w) {
+  GpuTable out = a;
+  auto mix = [w](double x, double y) { return x + w * (y - x); };
+  if (a.sr_beta && b.sr_beta) out.sr_beta = mix(*a.sr_beta, *b.sr_beta);
+  for (std::size_t k = 0; k < out.segments.size() && k < b.segments.size(); ++k) {
+    GpuSegment& s = out.segments[k];
+    const GpuSegment& t = b.segments[k];
+    s.c_lo = mix(s.c_lo, t.c_lo);
+    s.c_hi = mix(s.c_hi, t.c_hi);
+    s.c_edge = mix(s.c_edge, t.c_edge);
+    s.edge_pole_distance = mix(s.edge_pole_distance, t.edge_pole_distance);
+    if (s.status != RayStatus::kEscaped || s.count < 2 || s.inv_step <= 0.0 || t.inv_step <= 0.0) {
+      continue;
+    }
+    // The texel grid spans the mixed run exactly, as buildGpuTable lays it out: the coordinate
+    // of the run's bounds (the coordinates are not linear in c, so a mixed coord0 would leave a
+    // band that reads a held end texel), and for a log edge the mixed far end.
+    const double far_a = s.coord0 + (s.count - 1) / s.inv_step;
+    const double far_b = t.coord0 + (t.count - 1) / t.inv_step;
+    double lo = 0.0, hi = 0.0;
+    switch (s.coord) {
+      case GpuCoord::kNorth:
+        lo = std::sqrt(std::max(1.0 - s.c_hi, 0.0));
+        hi = std::sqrt(std::max(1.0 - s.c_lo, 0.0));
+        break;
+      case GpuCoord::kSouth:
+        lo = std::sqrt(std::max(1.0 + s.c_lo, 0.0));
+        hi = std::sqrt(std::max(1.0 + s.c_hi, 0.0));
+        break;
+      case GpuCoord::kLogEdge:
+        lo = -std::log(std::max(s.c_hi - s.c_edge, 1e-300));
+        hi = mix(far_a, far_b);
+        break;
+    }
+    if (hi > lo) {
+      s.coord0 = lo;
+      s.inv_step = (s.count - 1) / (hi - lo);
+    }
+  }
+  for (std::size_t i = 0; i < out.texels.size() && i < b.texels.size(); ++i) {
+    out.texels[i] = float(mix(double(a.texels[i]), double(b.texels[i])));
+  }
+  out.max_error_rad = std::max(a.max_error_rad, b.max_error_rad);
+  out.max_log_ratio_error = std::max(a.max_log_ratio_error, b.max_log_ratio_error);
+  return out;
+}
+
+GpuTableError measureGpuTable(const GpuTable& t, const physics::AberrationTable& table) {
+  GpuTableError e;
+  // Status edges: the GPU runs' boundaries where the status changes, against the table's.
+  std::vector<double> gpu_edges, table_edges;
+  for (std::size_t k = 0; k + 1 < t.segments.size(); ++k) {
+    if (t.segments[k].status != t.segments[k + 1].status) {
+      gpu_edges.push_back(std::acos(std::clamp(t.segments[k].c_lo, -1.0, 1.0)));
+    }
+  }
+  const auto& segs = table.segments();
+  for (std::size_t k = 0; k + 1 < segs.size(); ++k) {
+    if (segs[k].status != segs[k + 1].status) table_edges.push_back(segs[k].end);
+  }
+  if (gpu_edges.size() != table_edges.size()) {
+    e.edge_rad = HUGE_VAL;
+  } else {
+    for (std::size_t k = 0; k < gpu_edges.size(); ++k) {
+      e.edge_rad = std::max(e.edge_rad, std::abs(gpu_edges[k] - table_edges[k]));
+    }
+  }
+  for (const GpuSegment& s : t.segments) {
+    if (s.status != RayStatus::kEscaped || s.count < 2) continue;
+    for (int i = 0; i + 1 < s.count; ++i) {
+      for (double f : {0.25, 0.5, 0.75}) {
+        const double c = std::clamp(coordToC(s, s.coord0 + (i + f) / s.inv_step), -1.0, 1.0);
+        const double th = std::acos(c);
+        const RayResult r = table.eval(th);
+        const GpuLookup g = lookupGpuTable(t, c);
+        if (!r.escaped() || !g.escaped) continue;  // within the edges' band (edge_rad)
+        const Texel gt{g.A, g.P, g.Q, g.log_ratio};
+        e.direction_rad = std::max(e.direction_rad, viewError(th, r, gt));
+        e.log_ratio = std::max(e.log_ratio, std::abs(gt.log_ratio - std::log(r.freq_ratio)));
+      }
+    }
+  }
+  return e;
 }
 
 }  // namespace relcam::render

@@ -95,9 +95,14 @@ TEST_F(RunnerTest, InterruptedRunResumesAndWritesTheSameBytes) {
   EXPECT_EQ(part->frames_done, 3);
   EXPECT_FALSE(fs::exists(dir_ / "part/movie.mp4"));
   EXPECT_FALSE(fs::exists(dir_ / "part" / frameFileName(3, "png")));
-  // The tables were built once by the first run and are now loaded from the cache.
-  EXPECT_EQ(part->tables_loaded, 3);
+  // The tables were built once by the first run and are now loaded from the cache: the plan's
+  // (made over all six frames, so that the resumed run renders the same bytes) and any of the
+  // three frames' own.
   EXPECT_EQ(part->tables_built, 0);
+  EXPECT_EQ(part->tables["loaded"].get<int>(), part->tables["built"].get<int>());
+  EXPECT_GE(part->tables_loaded, 3);
+  EXPECT_LE(part->tables_loaded, 6);
+  EXPECT_EQ(part->tables["choice"], "per-frame") << part->tables.dump();
 
   // A crash mid-write leaves a temporary: the resumed run removes it.
   std::ofstream(dir_ / "part/.frame_00003.png.tmp-deadbeef") << "torn";
@@ -196,6 +201,77 @@ TEST_F(RunnerTest, ValidityWarnsOrRefusesANearScene) {
   ASSERT_TRUE(passed) << passed.error().describe();
   EXPECT_FALSE(passed->toJson()["validity"]["exceeds"].get<bool>());
   EXPECT_FALSE(passed->toJson()["validity"].contains("warnings"));
+}
+
+TEST_F(RunnerTest, ASlowWarpRampMixesTablesAndResumesToTheSameBytes) {
+  // 24 frames from 0.3c to 0.4c: the plan builds some tables and mixes the rest; the frames it
+  // mixes render like frames from their own tables, and a resumed run writes the same bytes.
+  constexpr const char* kRamp = R"(version: 1
+name: ramp
+panorama: grid:512
+render:
+  metric: {kind: alcubierre, v: 0.3}
+  camera: {width: 64, height: 36, fov_deg: 90}
+sequence:
+  frames: 24
+  keyframes:
+    v: [[0, 0.3], [1, 0.4]]
+outputs: {exr: true}
+)";
+  auto job = parseJob(kRamp, "ramp.yaml", Roots{}, JobLimits{});
+  ASSERT_TRUE(job) << job.error().describe();
+  auto full = runJob(*job, options("ramp-full"));
+  ASSERT_TRUE(full) << full.error().describe();
+  const auto& t = full->tables;
+  EXPECT_EQ(t["choice"], "interpolated") << t.dump();
+  EXPECT_EQ(t["parameter"], "v");
+  EXPECT_EQ(t["distinct"], 24);
+  EXPECT_GT(full->tables_interpolated, 0);
+  EXPECT_EQ(full->tables_interpolated, t["interpolated"].get<int>());
+  EXPECT_EQ(full->tables_built, t["built"].get<int>()) << "nothing built beside the plan";
+  EXPECT_LT(full->tables_built, 24);
+  // A mixed frame against the same frame from its own table.
+  render::FrameRenderer::Options ro;
+  ro.rasterizer_threads = 1;
+  auto pano = render::loadPanoramaSource("grid:512");
+  ASSERT_TRUE(pano);
+  auto renderer = render::FrameRenderer::create(std::move(*pano), ro);
+  ASSERT_TRUE(renderer) << renderer.error().describe();
+  auto plan = planJobTables(*job, dir_ / "cache");  // the same plan again, from the cache
+  ASSERT_TRUE(plan && plan->sweep);
+  int compared = 0;
+  for (int k = 0; k < 24 && compared < 3; ++k) {
+    auto f = job->frameAt(k);
+    ASSERT_TRUE(f);
+    render::TableReport tr;
+    const double budget = render::cameraBudgetRad(f->settings.camera, f->budget_px);
+    if (!plan->sweep->at(f->view.metric, f->method, budget, &tr) || !tr.interpolated) continue;
+    auto mixed = render::loadImage(dir_ / "ramp-full" / frameFileName(k, "exr"));
+    ASSERT_TRUE(mixed) << mixed.error().describe();
+    render::FrameRenderer::FrameReport rep;
+    auto own = (*renderer)->render(*f, &rep);
+    ASSERT_TRUE(own) << own.error().describe();
+    EXPECT_FALSE(rep.table.interpolated);
+    const auto q = render::compareImages(*mixed, *own);
+    std::cerr << fmt::format("[ramp] frame {} mixed against its own table: PSNR {:.1f} dB\n", k,
+                             q.psnr_db);
+    EXPECT_GT(q.psnr_db, 60.0) << "frame " << k;  // 95 dB here
+    ++compared;
+  }
+  EXPECT_EQ(compared, 3);
+  // Stopped after 9 frames and resumed: the same bytes.
+  RunOptions o = options("ramp-part");
+  int seen = 0;
+  o.progress = [&](const Progress& p) {
+    if (p.stage == "frames") seen = p.frames_done;
+  };
+  o.should_stop = [&] { return seen >= 9; };
+  auto part = runJob(*job, o);
+  ASSERT_TRUE(part && !part->completed);
+  auto rest = runJob(*job, options("ramp-part"));
+  ASSERT_TRUE(rest && rest->completed);
+  EXPECT_EQ(rest->resumed_from, 9);
+  expectSameOutputs(dir_ / "ramp-full", dir_ / "ramp-part", *rest);
 }
 
 TEST_F(RunnerTest, CorruptTableInTheCacheIsRebuilt) {

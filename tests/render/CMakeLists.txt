@@ -5,7 +5,7 @@ relcam_add_test(relcam_gl_geometry_test LABELS integration
   SOURCES gl_geometry_test.cpp LIBS relcam::render)
 
 relcam_add_test(relcam_view_map_test LABELS unit
-  SOURCES view_map_test.cpp LIBS relcam::render)
+  SOURCES view_map_test.cpp tables_test.cpp LIBS relcam::render)
 
 relcam_add_test(relcam_gl_quality_test LABELS integration
   SOURCES gl_quality_test.cpp LIBS relcam::render)

@@ -78,6 +78,7 @@ struct State {
 /// The stages, as the batch scripts run them (`relcam cluster prepare|task|finish OUT`).
 struct PrepareResult {
   int tables = 0, built = 0, loaded = 0;
+  int interpolated = 0;  ///< distinct maps the table plan mixes from two of its tables
   double ms = 0.0;
 };
 [[nodiscard]] Expected<PrepareResult> prepare(const std::filesystem::path& out_dir,

@@ -65,7 +65,11 @@ struct RunResult {
   int frames_done = 0;
   int resumed_from = 0;  ///< first frame this run rendered
   int tables_built = 0, tables_loaded = 0;
+  int tables_interpolated = 0;  ///< frames whose table a sweep mixed from two others
   double render_ms = 0.0, table_ms = 0.0, movie_ms = 0.0, total_ms = 0.0;
+  /// How the frames' tables were chosen (render::SweepReport: single, closed form, per-frame or
+  /// interpolated); null when no frame was left to render.
+  nlohmann::json tables;
   std::vector<std::string> outputs;  ///< file names relative to out_dir
   // Capture and stitch (a job whose panorama comes from the rig; stitch is null otherwise).
   int shots_total = 0, shots_captured = 0, shots_skipped = 0, shot_retries = 0;
@@ -91,9 +95,20 @@ struct RangeResult {
   bool completed = false;
   int rendered = 0, skipped = 0;
   int tables_built = 0, tables_loaded = 0;
+  int tables_interpolated = 0;
   double render_ms = 0.0, table_ms = 0.0, total_ms = 0.0;
+  nlohmann::json tables;  ///< as RunResult::tables
   [[nodiscard]] nlohmann::json toJson() const;
 };
+/// The tables of a job's frames, planned over all of them (render::planSequenceTables, node
+/// tables kept in `table_cache` when given): the same plan however the frames are split
+/// (resumed, dolly stops, cluster tasks), so that every frame writes the same bytes. The CPU
+/// reference plans nothing.
+[[nodiscard]] Expected<render::SequenceTables> planJobTables(
+    const Job& job, const std::filesystem::path& table_cache);
+/// A plan's report as the job result shows it.
+[[nodiscard]] nlohmann::json tablePlanJson(const render::SweepReport& r);
+
 [[nodiscard]] Expected<RangeResult> renderFrameRange(
     const Job& job, int begin, int end, const RunOptions& options,
     const std::function<void(int frame, bool rendered)>& on_frame = {});

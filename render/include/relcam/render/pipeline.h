@@ -3,9 +3,11 @@
 // to the error budget, and a backend (OpenGL through OSMesa or EGL, or the CPU reference).
 
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "relcam/physics/aberration.h"
 #include "relcam/physics/lut.h"
@@ -15,6 +17,7 @@
 #include "relcam/render/gl_backend.h"
 #include "relcam/render/image.h"
 #include "relcam/render/panorama.h"
+#include "relcam/render/tables.h"
 #include "relcam/render/view_map.h"
 
 namespace relcam::render {
@@ -41,30 +44,6 @@ struct PanoramaSource {
 
 /// The direction budget (rad) for `budget_px` output pixels of `camera`.
 [[nodiscard]] double cameraBudgetRad(const OutputCamera& camera, double budget_px);
-
-/// The GPU table for a metric within `budget_rad`: the closed form for flat space, otherwise an
-/// adaptive aberration table at half the budget resampled for the GPU within the other half.
-struct TableReport {
-  std::string method;
-  double table_ms = 0.0, resample_ms = 0.0;
-  double table_error_rad = 0.0, gpu_error_rad = 0.0;
-  int texels = 0;
-  std::string param_hash;
-  bool cached = false;  ///< the adaptive table came from the cache directory
-};
-[[nodiscard]] Expected<GpuTable> makeGpuTable(const physics::MetricParams& params,
-                                              physics::MapMethod method, double budget_rad,
-                                              TableReport* report = nullptr);
-/// The same, with the adaptive table kept in `cache_dir` (one LUT file per metric, parameters,
-/// method and budget; docs/lut-format.md): loaded when present and valid, else built and saved
-/// atomically. The resampled table is the same either way.
-[[nodiscard]] Expected<GpuTable> makeGpuTable(const physics::MetricParams& params,
-                                              physics::MapMethod method, double budget_rad,
-                                              const std::filesystem::path& cache_dir,
-                                              TableReport* report = nullptr);
-/// The cache file name for a table: 16 hex digits of a hash of its parameters, ".lut".
-[[nodiscard]] std::string tableCacheName(const physics::MetricParams& params,
-                                         physics::MapMethod method, double budget_rad);
 
 /// The exact map for the CPU reference: the closed form, or for metrics without one an
 /// adaptive table at `budget_rad` / 100 (interpolation error far below a pixel; a per-sample
@@ -104,6 +83,17 @@ class FrameRenderer {
     std::string backend;
   };
   [[nodiscard]] Expected<Image> render(const Frame& frame, FrameReport* report = nullptr);
+  /// Plans the tables of a sequence before its frames render (planSequenceTables): frames that
+  /// vary one metric parameter then read a sweep's tables. Deterministic in the frames alone,
+  /// so a sequence rendered in parts (resumed, or one range a task) writes the same bytes. The
+  /// CPU reference builds its maps per frame and plans nothing.
+  [[nodiscard]] Expected<SweepReport> planTables(
+      const std::vector<Frame>& frames, const std::function<void(int, int)>& progress = {});
+  /// A plan made elsewhere (planSequenceTables; null: none), shared by renderers of one sequence.
+  void setTablePlan(std::shared_ptr<const TableSweep> sweep) {
+    sweep_ = std::move(sweep);
+    cached_key_.clear();
+  }
   [[nodiscard]] const PanoramaSource& panorama() const { return panorama_; }
   [[nodiscard]] std::string describeBackend() const;
   /// GL: which context platform was taken and why (for the CPU backend: default, no reason).
@@ -116,10 +106,15 @@ class FrameRenderer {
   GlPlatformChoice platform_;
   std::unique_ptr<GlContext> context_;
   std::unique_ptr<GlRenderer> gl_;
+  std::shared_ptr<const TableSweep> sweep_;
   std::string cached_key_;
   GpuTable cached_table_;
   TableReport cached_report_;
 };
+
+/// What each frame's table depends on (planSequenceTables' input).
+[[nodiscard]] std::vector<SequenceFrameKey> sequenceTableKeys(
+    const std::vector<FrameRenderer::Frame>& frames);
 
 /// What a frame depends on, as image metadata (metric, axis, boost, camera, filter, budget, map
 /// method and table hash, backend, panorama): no times, so a re-render writes the same bytes.

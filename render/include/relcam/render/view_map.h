@@ -16,6 +16,7 @@
 
 #include <functional>
 #include <optional>
+#include <span>
 #include <vector>
 
 #include "relcam/common/error.h"
@@ -126,8 +127,31 @@ inline constexpr int kMaxGpuTexels = 1 << 20;
 /// measured as a viewing angle: source error / the map's smallest stretch (floored at 0.1).
 [[nodiscard]] Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table,
                                                double budget_rad);
+/// The same with at least `min_counts[k]` texels in escaped run k (in order): a layout shared
+/// with other tables, so that they can be mixed texel by texel. Empty: as above.
+[[nodiscard]] Expected<GpuTable> buildGpuTable(const physics::AberrationTable& table,
+                                               double budget_rad, std::span<const int> min_counts);
 /// The closed-form table of special relativity (no texels).
 [[nodiscard]] GpuTable specialRelativityGpuTable(double beta);
+
+/// Texel counts of the escaped runs, in order.
+[[nodiscard]] std::vector<int> gpuRunCounts(const GpuTable& t);
+/// Whether two tables have the same runs (statuses, coordinates, sides of the equator) and so
+/// can be matched run by run; `counts_too`: with the same texel counts (mixGpuTables needs it).
+[[nodiscard]] bool sameGpuLayout(const GpuTable& a, const GpuTable& b, bool counts_too = true);
+/// (1 - w) a + w b: texels, run ranges, edges and steps, run by run (sameGpuLayout(a, b)).
+[[nodiscard]] GpuTable mixGpuTables(const GpuTable& a, const GpuTable& b, double w);
+
+/// How far a GPU table is from an aberration table, read as the shader reads it.
+struct GpuTableError {
+  double direction_rad = 0.0;  ///< largest viewing-angle error (as buildGpuTable measures it)
+  double log_ratio = 0.0;      ///< largest |error| of ln ratio
+  double edge_rad = 0.0;       ///< largest distance between matching status edges (inf: none)
+};
+/// Measured at three points a texel interval of every escaped run (where both tables say the
+/// ray escapes) and at every status edge.
+[[nodiscard]] GpuTableError measureGpuTable(const GpuTable& t,
+                                            const physics::AberrationTable& table);
 
 /// The lookup exactly as the shader does it (float texels, double arithmetic).
 struct GpuLookup {
