@@ -207,6 +207,14 @@ double rotationAngleDeg(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
   return radToDeg(std::abs(aa.angle()));
 }
 
+int stitchWidth(const RigCalibration& cal, const StitchOptions& opt) {
+  const double f_px =
+      cal.lens.model == lens::Lens::Model::kFisheye ? cal.lens.fisheye.f : cal.lens.brown.fx;
+  int width = opt.width;
+  if (width <= 0) width = static_cast<int>(std::ceil(2.0 * std::numbers::pi * f_px));
+  return std::clamp(width, 64, std::max(64, opt.max_width));
+}
+
 Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& cal,
                                      const StitchOptions& opt) {
   const auto t_start = SteadyClock::now();
@@ -815,9 +823,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
   if (stopped()) return stopError("after the photometry");
   if (opt.blend) {
     t0 = SteadyClock::now();
-    int width = opt.width;
-    if (width <= 0) width = static_cast<int>(std::ceil(2.0 * std::numbers::pi * f_px));
-    width = std::clamp(width, 64, std::max(64, opt.max_width));
+    const int width = stitchWidth(cal, opt);
     detail::BlendOutput bo = detail::blendPanorama(placed, res.lens, cal.width, cal.height, photo,
                                                    theta_max, width, opt.bands, opt.threads);
     res.panorama = std::move(bo.panorama);

@@ -533,12 +533,26 @@ Expected<void> parseStitch(const Node& n, Job& job, const Roots& roots, const Jo
     return std::unexpected(
         at(*f.optional("calibration"), f.field("calibration"), c.error().message));
   }
-  RELCAM_TRY(width, f.integer("width", 0, 0, limits.max_stitch_width));
-  if (width != 0 && (width < 64 || width % 2 != 0)) {
-    return std::unexpected(
-        at(*f.optional("width"), f.field("width"), "an even width of at least 64 (0: the lens')"));
+  const Node* w = f.optional("width");
+  if (w == nullptr) {
+    st.width_from_render = true;
+  } else if (w->isScalar() && (w->scalar() == "render" || w->scalar() == "lens")) {
+    st.width_from_render = w->scalar() == "render";
+  } else {
+    if (!yaml::asInteger(*w, std::numeric_limits<long long>::min(),
+                         std::numeric_limits<long long>::max())) {
+      return std::unexpected(w->error(
+          fmt::format("{}: expected render, lens or an even integer, got '{}'", f.field("width"),
+                      w->isScalar() ? w->scalar() : std::string("a collection"))));
+    }
+    RELCAM_TRY(width, f.integer("width", 0, 0, limits.max_stitch_width));
+    if (width != 0 && (width < 64 || width % 2 != 0)) {
+      return std::unexpected(
+          at(*w, f.field("width"), "render, lens, or an even width of at least 64 (0: the lens')"));
+    }
+    st.width = int(width);
+    st.width_from_render = false;
   }
-  st.width = int(width);
   RELCAM_TRY(bands, f.integer("bands", 5, 0, 10));
   st.bands = int(bands);
   if (auto ok = f.finish(); !ok) return std::unexpected(ok.error());
@@ -766,9 +780,11 @@ std::string describeJob(const Job& job) {
     } else {
       j["capture_set"] = job.capture_set->string();
     }
-    j["stitch"] = {{"calibration", job.stitch->calibration.string()},
-                   {"width", job.stitch->width},
-                   {"bands", job.stitch->bands}};
+    j["stitch"] = {
+        {"calibration", job.stitch->calibration.string()},
+        {"width", job.stitch->width_from_render ? nlohmann::ordered_json("render")
+                                                : nlohmann::ordered_json(job.stitch->width)},
+        {"bands", job.stitch->bands}};
   } else {
     j["panorama"] = job.panorama_path ? job.panorama_path->string() : job.panorama;
   }

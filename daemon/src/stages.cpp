@@ -42,8 +42,21 @@ std::string exifDateTime(const std::string& iso) {
   return d;
 }
 
+/// The job's frames, keyframes applied.
+Expected<std::vector<render::FrameRenderer::Frame>> jobFrames(const Job& job) {
+  std::vector<render::FrameRenderer::Frame> frames;
+  for (int k = 0; k < job.frames; ++k) {
+    auto f = job.frameAt(k);
+    if (!f) return std::unexpected(f.error());
+    frames.push_back(std::move(*f));
+  }
+  return frames;
+}
+
 /// The capture plan for the job: full sphere, a region, or only what the job's frames see.
-Expected<rig::CapturePlan> jobPlan(const Job& job, const rig::CameraInfo& cam) {
+/// A render plan also sizes the panorama: `recommended_width` gets the planner's width.
+Expected<rig::CapturePlan> jobPlan(const Job& job, const rig::CameraInfo& cam,
+                                   std::optional<int>& recommended_width) {
   const CaptureStage& c = *job.capture;
   rig::PlanRequest rq;
   rq.hfov_deg = cam.hfov_deg;
@@ -56,15 +69,12 @@ Expected<rig::CapturePlan> jobPlan(const Job& job, const rig::CameraInfo& cam) {
     if (!g) return std::unexpected(g.error());
     rq.region = *g;
   } else if (c.plan == "render") {
-    std::vector<render::FrameRenderer::Frame> frames;
-    for (int k = 0; k < job.frames; ++k) {
-      auto f = job.frameAt(k);
-      if (!f) return std::unexpected(f.error());
-      frames.push_back(std::move(*f));
-    }
-    auto vis = render::computeVisibility(frames);
+    auto frames = jobFrames(job);
+    if (!frames) return std::unexpected(frames.error());
+    auto vis = render::computeVisibility(*frames);
     if (!vis) return std::unexpected(vis.error());
     rq.mask = vis->mask;
+    recommended_width = vis->recommended_width;
   }
   return rig::CapturePlan::make(rq);
 }
@@ -92,7 +102,7 @@ Expected<void> runCapture(const Job& job, const RunOptions& o, const fs::path& d
   }
   auto r = rig::makeRig(*cfg, *clock, environment);
   if (!r) return std::unexpected(r.error());
-  auto plan = jobPlan(job, r->camera->info());
+  auto plan = jobPlan(job, r->camera->info(), st.recommended_width);
   if (!plan) return std::unexpected(plan.error());
   if (c.plan == "render") {
     // Checked at parse time for the other plans.
@@ -421,10 +431,71 @@ Expected<bool> stitchStop(const Job& job, const RunOptions& o, const fs::path& d
   return true;
 }
 
+/// The job's stitch with its width settled to a number (so that the stitch's keys name the
+/// panorama it makes): `render` becomes the width the planner recommends for the frames
+/// (render/visibility.h), or the lens' resolution where that is less; the lens' resolution
+/// (`lens`, 0) its number. `choice` gets what was chosen and why (the result's
+/// stitch.panorama_width).
+Expected<StitchStage> settleStitchWidth(const Job& job, PanoramaStages& st, const RunOptions& o) {
+  StitchStage s = *job.stitch;
+  auto cal = calib::readCalibration(s.calibration);
+  if (!cal) return std::unexpected(cal.error());
+  calib::StitchOptions lens_only;
+  lens_only.width = 0;
+  const int lens = calib::stitchWidth(*cal, lens_only);
+  nlohmann::json& j = st.width_choice;
+  j = {{"lens_width", lens}};
+  if (!s.width_from_render) {
+    calib::StitchOptions given;
+    given.width = s.width;
+    s.width = calib::stitchWidth(*cal, given);
+    j["choice"] = job.stitch->width == 0 ? "lens" : "job";
+    j["width"] = s.width;
+    return s;
+  }
+  if (!st.recommended_width) {
+    // Planned from the frames here (a full or region capture, or an existing capture set).
+    const auto t0 = SteadyClock::now();
+    auto frames = jobFrames(job);
+    if (!frames) return std::unexpected(frames.error());
+    auto vis = render::computeVisibility(*frames);
+    if (!vis) return std::unexpected(vis.error());
+    st.recommended_width = vis->recommended_width;
+    j["plan_ms"] = msSince(t0);
+  }
+  const int rec = *st.recommended_width;
+  j["recommended_width"] = rec;
+  calib::StitchOptions chosen;
+  chosen.width = std::min(rec, lens);
+  s.width = calib::stitchWidth(*cal, chosen);
+  s.width_from_render = false;
+  j["width"] = s.width;
+  if (rec <= lens) {
+    j["choice"] = "render";
+    j["reason"] = fmt::format(
+        "the frames need {} px around; the lens resolves {} ({:.0f}% fewer pixels than at the "
+        "lens' resolution)",
+        rec, lens, 100.0 * (1.0 - (double(s.width) * s.width) / (double(lens) * lens)));
+  } else {
+    j["choice"] = "lens";
+    j["reason"] = fmt::format(
+        "the frames need {} px around, {:.2f}x more than the lens resolves ({}): the panorama, "
+        "not the render, limits the detail where the map magnifies most (a lens of at most "
+        "{:.1f} deg across, on the same sensor, would resolve it)",
+        rec, double(rec) / lens, lens, rig::hfovForPanoramaWidth(rec, cal->width));
+  }
+  if (o.log) {
+    o.log(fmt::format("stitch: panorama {} x {}: {}", s.width, s.width / 2,
+                      j["reason"].get<std::string>()));
+  }
+  return s;
+}
+
 }  // namespace
 
-Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
+Expected<PanoramaStages> preparePanorama(const Job& job_in, const RunOptions& o,
                                          const StageReport& report) {
+  Job job = job_in;  // with its stitch width settled, below
   PanoramaStages st;
   st.path = o.out_dir / "panorama.exr";
   fs::path dir;
@@ -464,6 +535,9 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
         ErrorCode::kInvalidArgument,
         fmt::format("sequence.keyframes.dolly_mm: the capture set {} has one stop", dir.string()));
   }
+  auto settled = settleStitchWidth(job, st, o);
+  if (!settled) return std::unexpected(settled.error());
+  job.stitch = *settled;
   std::size_t done = 0;
   for (const auto& [stop, shots] : by_stop) {
     StopPanorama sp;
@@ -515,6 +589,7 @@ Expected<PanoramaStages> preparePanorama(const Job& job, const RunOptions& o,
                  {"nearest_feature_m", nearest},
                  {"stops", std::move(stops)}};
   }
+  st.stitch["panorama_width"] = st.width_choice;
   st.completed = true;
   return st;
 }

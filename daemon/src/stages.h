@@ -43,6 +43,12 @@ struct PanoramaStages {
   /// The stitch's summary (coverage, residuals, shots, diagnostics); with several stops,
   /// "stops" (each stop's with its dolly_mm and panorama) and the worst coverage and residual.
   nlohmann::json stitch;
+  /// The width a render plan recommended for the frames (render/visibility.h): what
+  /// `stitch.width: render` stitches at, the lens permitting.
+  std::optional<int> recommended_width;
+  /// stitch.panorama_width in the result: choice (render, lens, job), width, lens_width,
+  /// recommended_width, reason.
+  nlohmann::json width_choice;
 };
 
 /// `report(stage, done, total, fraction_of_the_stage)`.

@@ -107,6 +107,10 @@ TEST_F(RelcamdTest, EveryExampleJobRunsThroughRelcamdToDone) {
       if (stops > 1) {
         EXPECT_EQ(result["figures"]["stitch"]["stops"].size(), stops) << result.dump();
       }
+      // The width stitched at, and why.
+      const auto& width = result["figures"]["stitch"]["panorama_width"];
+      EXPECT_GE(width.value("width", 0), 64) << result.dump();
+      EXPECT_FALSE(width.value("choice", "").empty()) << result.dump();
     }
   }
   std::string list;

@@ -178,6 +178,7 @@ TEST(CaptureJob, ValidAndHostileCaptureSections) {
   ASSERT_TRUE(job->capture && job->stitch && !job->panorama_path);
   EXPECT_EQ(job->capture->plan_shots, 48u);
   EXPECT_EQ(job->stitch->width, 512);
+  EXPECT_FALSE(job->stitch->width_from_render);
   EXPECT_EQ(job->capture->rig, fs::canonical(dir / "rig.yaml"));
 
   auto sub = [&](const std::string& from, const std::string& to) {
@@ -187,6 +188,23 @@ TEST(CaptureJob, ValidAndHostileCaptureSections) {
     if (at != std::string::npos) t.replace(at, from.size(), to);
     return t;
   };
+  // The width: the frames' by default and with `render`, the lens' with `lens` or 0; each its
+  // own job (the stitch differs).
+  {
+    auto absent = parseJob(sub("  width: 512\n", ""), "cap.yaml", r, JobLimits{});
+    auto render = parseJob(sub("width: 512", "width: render"), "cap.yaml", r, JobLimits{});
+    auto lens = parseJob(sub("width: 512", "width: lens"), "cap.yaml", r, JobLimits{});
+    auto zero = parseJob(sub("width: 512", "width: 0"), "cap.yaml", r, JobLimits{});
+    ASSERT_TRUE(absent && render && lens && zero);
+    EXPECT_TRUE(absent->stitch->width_from_render);
+    EXPECT_TRUE(render->stitch->width_from_render);
+    EXPECT_FALSE(lens->stitch->width_from_render);
+    EXPECT_EQ(lens->stitch->width, 0);
+    EXPECT_EQ(jobHash(*absent), jobHash(*render));
+    EXPECT_EQ(jobHash(*lens), jobHash(*zero));
+    EXPECT_NE(jobHash(*render), jobHash(*lens));
+    EXPECT_NE(jobHash(*lens), jobHash(*job));
+  }
   // The rig without its dolly axis (the block from "    dolly:" to its "home").
   {
     std::string rig = test::slurp(dir / "rig.yaml");
@@ -264,6 +282,8 @@ TEST(CaptureJob, ValidAndHostileCaptureSections) {
        "stitch.calibration"},
       {"stitch-width-odd", sub("width: 512", "width: 513"), "stitch.width"},
       {"stitch-width-huge", sub("width: 512", "width: 100000"), "stitch.width"},
+      {"stitch-width-word", sub("width: 512", "width: wide"),
+       "stitch.width: expected render, lens or an even integer, got 'wide'"},
       {"stitch-bands", sub("bands: 4", "bands: 99"), "stitch.bands"},
       {"stitch-unknown", sub("bands: 4", "bands: 4\n  seams: graphcut"), "seams"},
       // Dolly stops: a list of distinct positions within the rail's soft limits, on a rig that
@@ -304,7 +324,7 @@ TEST(CaptureJob, ValidAndHostileCaptureSections) {
       ++n;
     }
   }
-  EXPECT_EQ(n, 42);
+  EXPECT_EQ(n, 43);
   // A capture set directory parses.
   auto ok = parseJob("version: 1\ncapture_set: sets/empty\n" + set_job, "set.yaml", r, JobLimits{});
   ASSERT_TRUE(ok) << ok.error().describe();

@@ -14,6 +14,7 @@
 
 #include "relcam/daemon/job.h"
 #include "relcam/render/image.h"
+#include "relcam/render/visibility.h"
 #include "relcam/rig/sim_scene.h"
 #include "support/temp_dir.h"
 #include "test_util.h"
@@ -809,7 +810,7 @@ TEST(StagedRunner, APanoramaCacheSharesAStitchAcrossJobs) {
   oc.out_dir = dir / "sets/a";
   oc.threads = 2;
   ASSERT_TRUE(runJob(*capture, oc));
-  auto setJob = [&](const std::string& name, int width, double beta) {
+  auto setJob = [&](const std::string& name, const auto& width, double beta) {
     auto j = parseJob(fmt::format(R"(version: 1
 name: {}
 capture_set: sets/a/capture
@@ -866,10 +867,48 @@ render:
   EXPECT_TRUE(std::any_of(log.begin(), log.end(), [](const std::string& m) {
     return m.starts_with("stitch: the panorama cache has it");
   }));
+  EXPECT_EQ(first.toJson()["stitch"]["panorama_width"]["choice"], "job");
   // Another width is another panorama.
   const RunResult wider = run(setJob("wider", 320, 0.5), "wider");
   EXPECT_TRUE(wider.stitched_now);
   EXPECT_EQ(cacheEntries(), 2u);
+  // The width the frames need: a 16 x 9 frame needs no more than the planner's least (256), less
+  // than the lens resolves; settled before the keys, it is the first job's panorama (cached).
+  {
+    const Job job = setJob("frames", "render", 0.5);
+    auto vis = render::computeVisibility({*job.frameAt(0)});
+    ASSERT_TRUE(vis);
+    EXPECT_EQ(vis->recommended_width, 256);
+    const RunResult frames = run(job, "frames");
+    const nlohmann::json w = frames.toJson()["stitch"]["panorama_width"];
+    EXPECT_EQ(w["choice"], "render") << w.dump();
+    EXPECT_EQ(w["width"], 256);
+    EXPECT_EQ(w["recommended_width"], 256);
+    EXPECT_GT(w["lens_width"].get<int>(), 256);
+    EXPECT_TRUE(frames.panorama_from_cache);
+    EXPECT_TRUE(slurp(dir / "frames/panorama.exr") == slurp(dir / "first/panorama.exr"));
+    // A narrow view needs more than the lens resolves: stitched at the lens' width, and said.
+    std::string narrow = fmt::format(R"(version: 1
+name: narrow
+capture_set: sets/a/capture
+stitch: {{calibration: calibration.yaml}}
+render:
+  metric: {{kind: minkowski, beta: 0.5}}
+  camera: {{width: 32, height: 18, fov_deg: 4}}
+)");
+    auto nj = parseJob(narrow, "narrow.yaml", roots, JobLimits{});
+    ASSERT_TRUE(nj) << nj.error().describe();
+    log.clear();
+    const nlohmann::json n = run(*nj, "narrow").toJson()["stitch"]["panorama_width"];
+    EXPECT_EQ(n["choice"], "lens") << n.dump();
+    EXPECT_EQ(n["width"], n["lens_width"]);
+    EXPECT_GT(n["recommended_width"].get<int>(), n["lens_width"].get<int>());
+    EXPECT_NE(n["reason"].get<std::string>().find("more than the lens resolves"),
+              std::string::npos);
+    EXPECT_TRUE(std::any_of(log.begin(), log.end(), [&](const std::string& m) {
+      return m.starts_with(fmt::format("stitch: panorama {} x ", n["width"].get<int>()));
+    }));
+  }
   // A damaged entry (one byte changed) is not used: stitched again, stored again, and the
   // panorama is the first run's bytes.
   fs::path entry;

@@ -162,6 +162,11 @@ struct StitchResult {
   Panorama panorama;
 };
 
+/// The panorama width a stitch with `options` makes: options.width, or where that is 0 the
+/// lens' resolution, one texel a pixel at the calibrated lens' centre (ceil(2 pi f)); clamped
+/// to [64, options.max_width].
+[[nodiscard]] int stitchWidth(const RigCalibration& cal, const StitchOptions& options);
+
 /// Stitches the capture set in `dir` with the calibration `cal` (lens and kinematic model).
 /// Fails on unusable input (unreadable set or images, image size unlike the calibration's, no
 /// shots); degenerate inputs are reported in the result's diagnostics.

@@ -55,8 +55,12 @@ inline constexpr std::size_t kMaxDollyStops = 64;
 /// The stitch stage: a capture set and the rig's calibration -> the panorama the render reads.
 struct StitchStage {
   std::filesystem::path calibration;  ///< relcam-calib's file, resolved inside the input roots
-  int width = 0;                      ///< equirectangular width; 0: the lens' resolution
-  int bands = 5;                      ///< multiband levels
+  /// Equirectangular width: the frames' (`render`, the default: the width the planner
+  /// recommends for them, or the lens' resolution where that is less), 0 (`lens`: the lens'
+  /// resolution) or a number.
+  int width = 0;
+  bool width_from_render = true;  ///< `render`: width is chosen when the job runs
+  int bands = 5;                  ///< multiband levels
 };
 
 /// The check of the image-based approximation (docs/jobs.md "Validity"; render/validity.h):
