@@ -212,7 +212,10 @@ int stitchWidth(const RigCalibration& cal, const StitchOptions& opt) {
       cal.lens.model == lens::Lens::Model::kFisheye ? cal.lens.fisheye.f : cal.lens.brown.fx;
   int width = opt.width;
   if (width <= 0) width = static_cast<int>(std::ceil(2.0 * std::numbers::pi * f_px));
-  return std::clamp(width, 64, std::max(64, opt.max_width));
+  width = std::clamp(width, 64, std::max(64, opt.max_width));
+  // The multiband pyramid halves the panorama bands + 1 times: its width is a multiple of that.
+  const int align = 1 << (std::clamp(opt.bands, 0, 8) + 1);
+  return std::max(align * 2, (width + align - 1) / align * align);
 }
 
 Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& cal,

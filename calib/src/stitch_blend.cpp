@@ -413,7 +413,7 @@ BlendOutput blendPanorama(const std::vector<PlacedShot>& shots, const lens::Lens
   BlendOutput out;
   const int levels = std::clamp(bands, 0, 8);
   const int align = 1 << (levels + 1);
-  const int W = std::max(align * 2, (pano_width + align - 1) / align * align);
+  const int W = std::max(align * 2, (pano_width + align - 1) / align * align);  // as stitchWidth
   const int H = W / 2;
   const std::size_t n = shots.size();
   const double cos_max = std::cos(theta_max);

@@ -533,6 +533,7 @@ Expected<void> parseStitch(const Node& n, Job& job, const Roots& roots, const Jo
     return std::unexpected(
         at(*f.optional("calibration"), f.field("calibration"), c.error().message));
   }
+  st.max_width = limits.max_stitch_width;
   const Node* w = f.optional("width");
   if (w == nullptr) {
     st.width_from_render = true;

@@ -385,7 +385,8 @@ Expected<bool> stitchStop(const Job& job, const RunOptions& o, const fs::path& d
   auto cal = calib::readCalibration(job.stitch->calibration);
   if (!cal) return std::unexpected(cal.error());
   calib::StitchOptions so;
-  so.width = job.stitch->width;
+  so.width = job.stitch->width;  // settled: a width stitchWidth keeps
+  so.max_width = std::max(so.max_width, job.stitch->width);
   so.bands = job.stitch->bands;
   so.threads = o.threads > 0 ? o.threads : int(std::max(1u, std::thread::hardware_concurrency()));
   so.deterministic = true;
@@ -440,34 +441,42 @@ Expected<StitchStage> settleStitchWidth(const Job& job, PanoramaStages& st, cons
   StitchStage s = *job.stitch;
   auto cal = calib::readCalibration(s.calibration);
   if (!cal) return std::unexpected(cal.error());
-  calib::StitchOptions lens_only;
-  lens_only.width = 0;
-  const int lens = calib::stitchWidth(*cal, lens_only);
+  // The widths as the stitch makes them (rounded for its pyramid), within the operator's limit;
+  // the lens' resolution also within the stitcher's own default cap.
+  auto made = [&](int width, int cap) {
+    calib::StitchOptions so;
+    so.width = width;
+    so.bands = s.bands;
+    so.max_width = cap;
+    return calib::stitchWidth(*cal, so);
+  };
+  const int lens_cap = std::min(s.max_width, calib::StitchOptions{}.max_width);
+  const int lens = made(0, lens_cap);
   nlohmann::json& j = st.width_choice;
   j = {{"lens_width", lens}};
   if (!s.width_from_render) {
-    calib::StitchOptions given;
-    given.width = s.width;
-    s.width = calib::stitchWidth(*cal, given);
+    s.width = s.width == 0 ? lens : made(s.width, s.max_width);
     j["choice"] = job.stitch->width == 0 ? "lens" : "job";
     j["width"] = s.width;
     return s;
   }
   if (!st.recommended_width) {
-    // Planned from the frames here (a full or region capture, or an existing capture set).
+    // Planned here, from the frames (a full or region capture, or an existing capture set), for
+    // the width alone: on 1 deg cells, a sixteenth of the rays of the capture plan's 0.25 deg
+    // (docs/jobs.md "Panorama width": the same widths on the example jobs).
     const auto t0 = SteadyClock::now();
     auto frames = jobFrames(job);
     if (!frames) return std::unexpected(frames.error());
-    auto vis = render::computeVisibility(*frames);
+    render::VisibilityOptions vo;
+    vo.mask_width = 360;
+    auto vis = render::computeVisibility(*frames, vo);
     if (!vis) return std::unexpected(vis.error());
     st.recommended_width = vis->recommended_width;
     j["plan_ms"] = msSince(t0);
   }
   const int rec = *st.recommended_width;
   j["recommended_width"] = rec;
-  calib::StitchOptions chosen;
-  chosen.width = std::min(rec, lens);
-  s.width = calib::stitchWidth(*cal, chosen);
+  s.width = std::min(made(rec, s.max_width), lens);
   s.width_from_render = false;
   j["width"] = s.width;
   if (rec <= lens) {
@@ -478,11 +487,18 @@ Expected<StitchStage> settleStitchWidth(const Job& job, PanoramaStages& st, cons
         rec, lens, 100.0 * (1.0 - (double(s.width) * s.width) / (double(lens) * lens)));
   } else {
     j["choice"] = "lens";
+    // A pinhole's field for the width; a fisheye's centre resolves what its f says alone.
+    const std::string advice =
+        cal->lens.model == lens::Lens::Model::kFisheye
+            ? ""
+            : fmt::format(
+                  " (a lens of at most {:.1f} deg across, on the same sensor, would "
+                  "resolve it)",
+                  rig::hfovForPanoramaWidth(rec, cal->width));
     j["reason"] = fmt::format(
-        "the frames need {} px around, {:.2f}x more than the lens resolves ({}): the panorama, "
-        "not the render, limits the detail where the map magnifies most (a lens of at most "
-        "{:.1f} deg across, on the same sensor, would resolve it)",
-        rec, double(rec) / lens, lens, rig::hfovForPanoramaWidth(rec, cal->width));
+        "the frames need {} px around, {:.2f}x more than the lens resolves ({}{}): the panorama, "
+        "not the render, limits the detail where the map magnifies most{}",
+        rec, double(rec) / lens, lens, lens == lens_cap ? ", the most a stitch makes" : "", advice);
   }
   if (o.log) {
     o.log(fmt::format("stitch: panorama {} x {}: {}", s.width, s.width / 2,

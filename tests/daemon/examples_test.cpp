@@ -109,6 +109,7 @@ TEST_F(RelcamdTest, EveryExampleJobRunsThroughRelcamdToDone) {
       }
       // The width stitched at, and why.
       const auto& width = result["figures"]["stitch"]["panorama_width"];
+      ASSERT_TRUE(width.is_object()) << result.dump();
       EXPECT_GE(width.value("width", 0), 64) << result.dump();
       EXPECT_FALSE(width.value("choice", "").empty()) << result.dump();
     }

@@ -872,21 +872,37 @@ render:
   const RunResult wider = run(setJob("wider", 320, 0.5), "wider");
   EXPECT_TRUE(wider.stitched_now);
   EXPECT_EQ(cacheEntries(), 2u);
-  // The width the frames need: a 16 x 9 frame needs no more than the planner's least (256), less
-  // than the lens resolves; settled before the keys, it is the first job's panorama (cached).
+  // The width the frames need (more than the planner's least, 256, less than the lens
+  // resolves): stitched at it, settled before the keys, so the same job again is a cache hit.
   {
-    const Job job = setJob("frames", "render", 0.5);
-    auto vis = render::computeVisibility({*job.frameAt(0)});
+    const std::string frames_text = fmt::format(R"(version: 1
+name: frames
+capture_set: sets/a/capture
+stitch: {{calibration: calibration.yaml, width: render}}
+render:
+  metric: {{kind: minkowski, beta: 0.5}}
+  camera: {{width: 48, height: 27, fov_deg: 30}}
+)");
+    auto job = parseJob(frames_text, "frames.yaml", roots, JobLimits{});
+    ASSERT_TRUE(job) << job.error().describe();
+    render::VisibilityOptions vo;
+    vo.mask_width = 360;
+    auto vis = render::computeVisibility({*job->frameAt(0)}, vo);
     ASSERT_TRUE(vis);
-    EXPECT_EQ(vis->recommended_width, 256);
-    const RunResult frames = run(job, "frames");
+    const int rec = vis->recommended_width;
+    const RunResult frames = run(*job, "frames");
     const nlohmann::json w = frames.toJson()["stitch"]["panorama_width"];
+    ASSERT_TRUE(w.is_object()) << frames.toJson().dump();
     EXPECT_EQ(w["choice"], "render") << w.dump();
-    EXPECT_EQ(w["width"], 256);
-    EXPECT_EQ(w["recommended_width"], 256);
-    EXPECT_GT(w["lens_width"].get<int>(), 256);
-    EXPECT_TRUE(frames.panorama_from_cache);
-    EXPECT_TRUE(slurp(dir / "frames/panorama.exr") == slurp(dir / "first/panorama.exr"));
+    EXPECT_GT(rec, 256) << w.dump();
+    EXPECT_LT(rec, w["lens_width"].get<int>()) << w.dump();
+    EXPECT_EQ(w["recommended_width"], rec);
+    EXPECT_EQ(w["width"], rec);
+    EXPECT_EQ(frames.stitch["width"], rec) << "the panorama stitched is not the width reported";
+    EXPECT_TRUE(frames.stitched_now);
+    const RunResult again = run(*job, "frames-again");
+    EXPECT_TRUE(again.panorama_from_cache);
+    EXPECT_TRUE(slurp(dir / "frames-again/panorama.exr") == slurp(dir / "frames/panorama.exr"));
     // A narrow view needs more than the lens resolves: stitched at the lens' width, and said.
     std::string narrow = fmt::format(R"(version: 1
 name: narrow
@@ -899,9 +915,13 @@ render:
     auto nj = parseJob(narrow, "narrow.yaml", roots, JobLimits{});
     ASSERT_TRUE(nj) << nj.error().describe();
     log.clear();
-    const nlohmann::json n = run(*nj, "narrow").toJson()["stitch"]["panorama_width"];
+    const RunResult nr = run(*nj, "narrow");
+    const nlohmann::json n = nr.toJson()["stitch"]["panorama_width"];
+    ASSERT_TRUE(n.is_object()) << nr.toJson().dump();
+    EXPECT_EQ(nr.stitch["width"], n["width"]);
     EXPECT_EQ(n["choice"], "lens") << n.dump();
     EXPECT_EQ(n["width"], n["lens_width"]);
+    EXPECT_EQ(n["width"].get<int>() % 64, 0) << "not the width the stitch's pyramid makes";
     EXPECT_GT(n["recommended_width"].get<int>(), n["lens_width"].get<int>());
     EXPECT_NE(n["reason"].get<std::string>().find("more than the lens resolves"),
               std::string::npos);

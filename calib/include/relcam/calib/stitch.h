@@ -164,7 +164,8 @@ struct StitchResult {
 
 /// The panorama width a stitch with `options` makes: options.width, or where that is 0 the
 /// lens' resolution, one texel a pixel at the calibrated lens' centre (ceil(2 pi f)); clamped
-/// to [64, options.max_width].
+/// to [64, options.max_width], then rounded up to a multiple of 2^(bands + 1) (the multiband
+/// pyramid's levels halve it; 64 for 5 bands).
 [[nodiscard]] int stitchWidth(const RigCalibration& cal, const StitchOptions& options);
 
 /// Stitches the capture set in `dir` with the calibration `cal` (lens and kinematic model).

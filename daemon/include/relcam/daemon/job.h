@@ -60,6 +60,7 @@ struct StitchStage {
   /// resolution) or a number.
   int width = 0;
   bool width_from_render = true;  ///< `render`: width is chosen when the job runs
+  int max_width = 16384;          ///< limits.max_stitch_width when parsed
   int bands = 5;                  ///< multiband levels
 };
 
