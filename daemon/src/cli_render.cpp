@@ -127,8 +127,10 @@ CLI::App* addPreviewCommand(CLI::App& app, RenderOptions& o) {
   CLI::App* r = app.add_subcommand(
       "preview",
       "The interactive preview in a window (same options as render): drag to look around, "
-      "Up/Down speed, Left/Right radius, F filter, D colour shift, S screenshot, Esc quit.");
+      "Up/Down speed, Left/Right radius, F filter, D colour shift, O overlay (the view and the "
+      "frame time), S screenshot, Esc quit.");
   addViewOptions(r, o);
+  r->add_flag("--no-overlay", o.no_overlay, "start without the overlay band (O shows it)");
   r->add_option("--max-frames", o.frames, "stop after N frames (0: until closed)")
       ->check(CLI::Range(0, 1000000));
   r->add_option("--screenshot", o.out, "PNG or EXR written after the last frame and on S");
@@ -150,6 +152,7 @@ int runPreview(const RenderOptions& o, std::ostream& out, std::ostream& err) {
   po.max_frames = o.frames;
   po.screenshot = o.out;
   po.print_timing = !o.quiet;
+  po.overlay = !o.no_overlay;
   if (auto ok = render::runPreview(*pano, base->frame, po); !ok) {
     fmt::print(err, "relcam preview: {}\n", ok.error().describe());
     return 1;

@@ -17,6 +17,7 @@ struct RenderOptions {
   double fov_deg = 90.0, budget_px = 0.05, exposure = 0.0, fps = 30.0;
   int frames = 0, samples = 4, threads = 0, egl_device = -1;
   bool quiet = false, doppler = false, no_searchlight = false;
+  bool no_overlay = false;  ///< preview: start without the overlay band
 };
 
 /// Adds the `render` subcommand with its options bound to `o`.

@@ -9,6 +9,10 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <string>
+#include <vector>
 
 #include "gl_loader.h"
 #include "relcam/render/gl_backend.h"
@@ -23,7 +27,7 @@ struct Input {
   bool dragging = false;
   double last_x = 0, last_y = 0, d_yaw = 0, d_pitch = 0;
   int speed_steps = 0, radius_steps = 0, filter_steps = 0;
-  bool toggle_doppler = false, screenshot = false, quit = false;
+  bool toggle_doppler = false, toggle_overlay = false, screenshot = false, quit = false;
 };
 
 Input* input(GLFWwindow* w) { return static_cast<Input*>(glfwGetWindowUserPointer(w)); }
@@ -39,6 +43,7 @@ void onKey(GLFWwindow* w, int key, int, int action, int) {
     case GLFW_KEY_F: ++in->filter_steps; break;
     case GLFW_KEY_D: in->toggle_doppler = true; break;
     case GLFW_KEY_S: in->screenshot = true; break;
+    case GLFW_KEY_O: in->toggle_overlay = true; break;
     case GLFW_KEY_ESCAPE:
     case GLFW_KEY_Q: in->quit = true; break;
     default: break;
@@ -60,6 +65,56 @@ void onMove(GLFWwindow* w, double x, double y) {
   in->last_x = x;
   in->last_y = y;
 }
+
+/// The on-screen overlay: a dark band across the top of the window with white text (the
+/// calibration live view's style), drawn by OpenCV into a texture and blitted over the frame
+/// from a framebuffer of that texture (no shader, no blending).
+class Overlay {
+ public:
+  Overlay() = default;
+  Overlay(const Overlay&) = delete;
+  Overlay& operator=(const Overlay&) = delete;
+  ~Overlay() {
+    if (fbo_) glDeleteFramebuffers(1, &fbo_);
+    if (tex_) glDeleteTextures(1, &tex_);
+  }
+
+  /// Draws `lines` into the band, `width` pixels wide.
+  void set(const std::vector<std::string>& lines, int width) {
+    const int h = kPreviewOverlayLinePx * int(lines.size()) + 6;
+    cv::Mat band(h, width, CV_8UC4, cv::Scalar(0, 0, 0, 255));
+    for (std::size_t i = 0; i < lines.size(); ++i) {
+      cv::putText(band, lines[i], cv::Point(4, kPreviewOverlayLinePx * int(i + 1)),
+                  cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(255, 255, 255, 255), 1, cv::LINE_AA);
+    }
+    cv::flip(band, band, 0);  // GL's rows go bottom first
+    if (!tex_) {
+      glGenTextures(1, &tex_);
+      glGenFramebuffers(1, &fbo_);
+    }
+    glBindTexture(GL_TEXTURE_2D, tex_);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA8, width, h, 0, GL_RGBA, GL_UNSIGNED_BYTE, band.data);
+    glBindTexture(GL_TEXTURE_2D, 0);
+    w_ = width;
+    h_ = h;
+  }
+
+  /// Over the back buffer's top rows (`fb_w` x `fb_h`).
+  void draw(int fb_w, int fb_h) const {
+    if (!tex_) return;
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, fbo_);
+    glFramebufferTexture2D(GL_READ_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, tex_, 0);
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+    const int w = std::min(w_, fb_w), h = std::min(h_, fb_h);
+    glBlitFramebuffer(0, h_ - h, w, h_, 0, fb_h - h, w, fb_h, GL_COLOR_BUFFER_BIT, GL_NEAREST);
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  }
+
+ private:
+  GLuint tex_ = 0, fbo_ = 0;
+  int w_ = 0, h_ = 0;
+};
 
 Expected<void> screenshot(const std::filesystem::path& path, int w, int h) {
   Image img(w, h);
@@ -122,6 +177,10 @@ Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame f
     const Filter filters[] = {Filter::kBilinear, Filter::kTrilinear, Filter::kFootprint,
                               Filter::kSupersample, Filter::kNearest};
     int filter_index = 0;
+    Overlay overlay;
+    bool show_overlay = options.overlay;
+    auto last_overlay = Clock::now() - std::chrono::seconds(1);
+    std::string overlay_view;  // what the band shows, but for the frame time
     for (int n = 0; result && !glfwWindowShouldClose(win) && !in.quit; ++n) {
       glfwPollEvents();
       // Apply the input.
@@ -153,6 +212,10 @@ Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame f
         frame.settings.doppler = !frame.settings.doppler;
         in.toggle_doppler = false;
       }
+      if (in.toggle_overlay) {
+        show_overlay = !show_overlay;
+        in.toggle_overlay = false;
+      }
       if (auto ok = m.validate(); !ok) {
         result = ok;
         break;
@@ -182,6 +245,21 @@ Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame f
       glFinish();
       const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
       ms_avg = n == 0 ? ms : 0.9 * ms_avg + 0.1 * ms;
+      if (show_overlay) {
+        // The frame time four times a second (readable), the view at once when it changes.
+        const std::string view =
+            fmt::format("{} | {}{}", m.describe(), filterName(frame.settings.filter),
+                        frame.settings.doppler ? " | colour shift" : "");
+        if (view != overlay_view || Clock::now() - last_overlay > std::chrono::milliseconds(250)) {
+          overlay.set({view, fmt::format("{:.1f} ms a frame ({:.0f} fps)  drag: look, Up/Down: "
+                                         "speed, Left/Right: radius, F D O S Esc",
+                                         ms_avg, 1000.0 / std::max(ms_avg, 1e-3))},
+                      fw);
+          overlay_view = view;
+          last_overlay = Clock::now();
+        }
+        overlay.draw(fw, fh);
+      }
       const bool last = options.max_frames > 0 && n + 1 >= options.max_frames;
       if ((in.screenshot || last) && !options.screenshot.empty()) {
         if (auto ok = screenshot(options.screenshot, fw, fh); !ok) result = ok;

@@ -17,7 +17,13 @@ struct PreviewOptions {
   int max_frames = 0;                ///< stop after this many frames (0: until closed)
   std::filesystem::path screenshot;  ///< written after the last frame (and on S)
   bool print_timing = true;
+  /// A band across the top of the window (kPreviewOverlayLinePx a line, two lines, 6 px of
+  /// margin): the view, the filter and the live frame time; O toggles it. Screenshots show the
+  /// window as it is, the band included.
+  bool overlay = true;
 };
+
+inline constexpr int kPreviewOverlayLinePx = 16;
 
 /// Opens a window of the frame's camera size (needs a display: X11, or Xvfb headless).
 [[nodiscard]] Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame frame,
