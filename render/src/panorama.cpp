@@ -60,39 +60,76 @@ Vec3 cubeFaceDirection(int face, double s, double t) {
   return r.normalized();
 }
 
-Rgba sampleCube(const CubeFaces& faces, const Vec3& d) {
-  // Face selection and (sc, tc, ma) as the GL specification's cube-map table.
+namespace {
+
+/// Where direction `d` falls on the cube of n-texel faces: the face (the GL specification's
+/// cube-map table) and texel coordinates (texel i's centre at i).
+struct FacePosition {
+  int face = 0;
+  double x = 0, y = 0;
+};
+
+FacePosition facePosition(const Vec3& d, int n) {
   const double ax = std::abs(d.x()), ay = std::abs(d.y()), az = std::abs(d.z());
-  int face;
+  FacePosition p;
   double sc, tc, ma;
   if (ax >= ay && ax >= az) {
-    face = d.x() > 0 ? 0 : 1;
+    p.face = d.x() > 0 ? 0 : 1;
     ma = ax;
     sc = d.x() > 0 ? -d.z() : d.z();
     tc = -d.y();
   } else if (ay >= az) {
-    face = d.y() > 0 ? 2 : 3;
+    p.face = d.y() > 0 ? 2 : 3;
     ma = ay;
     sc = d.x();
     tc = d.y() > 0 ? d.z() : -d.z();
   } else {
-    face = d.z() > 0 ? 4 : 5;
+    p.face = d.z() > 0 ? 4 : 5;
     ma = az;
     sc = d.z() > 0 ? d.x() : -d.x();
     tc = -d.y();
   }
-  const Image& img = faces[std::size_t(face)];
+  p.x = (sc / ma + 1.0) * 0.5 * n - 0.5;
+  p.y = (tc / ma + 1.0) * 0.5 * n - 0.5;
+  // A degenerate direction (zero or not finite) samples a corner, never UB.
+  if (!std::isfinite(p.x) || !std::isfinite(p.y)) p.x = p.y = 0.0;
+  return p;
+}
+
+/// Bilinear within one face, clamped at its edges.
+Rgba faceBilinear(const Image& img, double x, double y) {
   const int n = img.width;
-  const double x = (sc / ma + 1.0) * 0.5 * n - 0.5, y = (tc / ma + 1.0) * 0.5 * n - 0.5;
-  const double fx = std::floor(x), fy = std::floor(y);
-  const float wx = float(x - fx), wy = float(y - fy);
-  auto at = [&](long i, long j) {
-    return Eigen::Map<const Rgba>(
-        img.px(int(std::clamp<long>(i, 0, n - 1)), int(std::clamp<long>(j, 0, n - 1))));
+  x = std::clamp(x, 0.0, double(n - 1));
+  y = std::clamp(y, 0.0, double(n - 1));
+  const int i0 = std::min(int(x), n - 1), j0 = std::min(int(y), n - 1);
+  const int i1 = std::min(i0 + 1, n - 1), j1 = std::min(j0 + 1, n - 1);
+  const float wx = float(x - i0), wy = float(y - j0);
+  auto at = [&](int i, int j) { return Eigen::Map<const Rgba>(img.px(i, j)); };
+  return (1 - wy) * ((1 - wx) * at(i0, j0) + wx * at(i1, j0)) +
+         wy * ((1 - wx) * at(i0, j1) + wx * at(i1, j1));
+}
+
+}  // namespace
+
+Rgba sampleCube(const CubeFaces& faces, const Vec3& d) {
+  const int n = faces[0].width;
+  const FacePosition p = facePosition(d, n);
+  const Image& img = faces[std::size_t(p.face)];
+  const double fx = std::floor(p.x), fy = std::floor(p.y);
+  const float wx = float(p.x - fx), wy = float(p.y - fy);
+  // Seamless, as GL_TEXTURE_CUBE_MAP_SEAMLESS: a tap beyond the face's edge is the neighbouring
+  // face's value at that tap's place on this face's plane extended (bilinear there, which lies
+  // within a texel of the neighbour's edge), so interpolation stays second order up to the
+  // edges and the CPU reference agrees with the GL backend there.
+  auto tap = [&](long i, long j) -> Rgba {
+    if (i >= 0 && i < n && j >= 0 && j < n) return Eigen::Map<const Rgba>(img.px(int(i), int(j)));
+    const Vec3 e = cubeFaceDirection(p.face, (double(i) + 0.5) / n, (double(j) + 0.5) / n);
+    const FacePosition q = facePosition(e, n);
+    return faceBilinear(faces[std::size_t(q.face)], q.x, q.y);
   };
   const long i0 = long(fx), j0 = long(fy);
-  return (1 - wy) * ((1 - wx) * at(i0, j0) + wx * at(i0 + 1, j0)) +
-         wy * ((1 - wx) * at(i0, j0 + 1) + wx * at(i0 + 1, j0 + 1));
+  return (1 - wy) * ((1 - wx) * tap(i0, j0) + wx * tap(i0 + 1, j0)) +
+         wy * ((1 - wx) * tap(i0, j0 + 1) + wx * tap(i0 + 1, j0 + 1));
 }
 
 CubeFaces cubeFromFunction(int n, const std::function<Rgba(const Vec3&)>& fn) {

@@ -131,6 +131,7 @@ Rgba smooth(const Vec3& d) {
 
 struct Errors {
   double all = 0, inside = 0;
+  double faces = 0;  ///< the renderer's faces alone (sampleCube, seamless), everywhere
 };
 
 TEST(CubeMap, WritersAndSamplersAreInverses) {
@@ -155,8 +156,9 @@ TEST(CubeMap, WritersAndSamplersAreInverses) {
       std::mt19937 rng(7);
       std::normal_distribution<double> g;
       // Inside: more than a texel of the coarser size (1/12 in face coordinates) from a face
-      // edge, where both samplers clamp (first order within half a texel of it; the GL
-      // backend filters across edges, GL_TEXTURE_CUBE_MAP_SEAMLESS).
+      // edge, where the file layouts' samplers clamp (first order within half a texel of it);
+      // the renderer's faces are sampled across edges (sampleCube, as the GL backend's
+      // GL_TEXTURE_CUBE_MAP_SEAMLESS).
       Errors e;
       for (int k = 0; k < 20000; ++k) {
         const Vec3 d = Vec3(g(rng), g(rng), g(rng)).normalized();
@@ -166,19 +168,23 @@ TEST(CubeMap, WritersAndSamplersAreInverses) {
         const double es = (sampleCubeLayout(img, layout, d) - smooth(d)).norm();
         const double ef = (sampleCube(faces, d) - smooth(d)).norm();
         e.all = std::max({e.all, es, ef});
+        e.faces = std::max(e.faces, ef);
         if (inside) e.inside = std::max({e.inside, es, ef});
       }
       return e;
     };
     const Errors e24 = errors(24), e48 = errors(48);
-    std::printf("%s: error %.2e at 24, %.2e at 48 (inside: %.2e, %.2e)\n",
-                panoramaLayoutName(layout), e24.all, e48.all, e24.inside, e48.inside);
+    std::printf("%s: error %.2e at 24, %.2e at 48 (inside: %.2e, %.2e; faces: %.2e, %.2e)\n",
+                panoramaLayoutName(layout), e24.all, e48.all, e24.inside, e48.inside, e24.faces,
+                e48.faces);
     // Bilinear interpolation of a smooth scene: second order inside the faces, first order at
     // the edges (a misplaced or mirrored face would leave an error of the scene's own size,
     // about 0.5, at every size).
     EXPECT_LT(e48.all, 1e-2);
     EXPECT_LT(e48.all, 0.7 * e24.all);
     EXPECT_GT(e24.inside / e48.inside, 3.0);
+    // The renderer's faces are sampled seamlessly: second order up to the edges and corners.
+    EXPECT_GT(e24.faces / e48.faces, 3.0);
   }
 }
 
