@@ -183,7 +183,8 @@ TEST(CubeMap, WritersAndSamplersAreInverses) {
     EXPECT_LT(e48.all, 1e-2);
     EXPECT_LT(e48.all, 0.7 * e24.all);
     EXPECT_GT(e24.inside / e48.inside, 3.0);
-    // The renderer's faces are sampled seamlessly: second order up to the edges and corners.
+    // The renderer's faces are sampled seamlessly: second order up to the edges (not within
+    // half a texel of a corner, which 20000 random directions rarely reach: docs/renderer.md).
     EXPECT_GT(e24.faces / e48.faces, 3.0);
   }
 }
