@@ -66,6 +66,17 @@ void onMove(GLFWwindow* w, double x, double y) {
   in->last_y = y;
 }
 
+/// The band, rows top first (RGBA8).
+cv::Mat overlayBand(const std::vector<std::string>& lines, int width) {
+  const int h = kPreviewOverlayLinePx * int(lines.size()) + 6;
+  cv::Mat band(h, std::max(width, 1), CV_8UC4, cv::Scalar(0, 0, 0, 255));
+  for (std::size_t i = 0; i < lines.size(); ++i) {
+    cv::putText(band, lines[i], cv::Point(4, kPreviewOverlayLinePx * int(i + 1)),
+                cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(255, 255, 255, 255), 1, cv::LINE_AA);
+  }
+  return band;
+}
+
 /// The on-screen overlay: a dark band across the top of the window with white text (the
 /// calibration live view's style), drawn by OpenCV into a texture and blitted over the frame
 /// from a framebuffer of that texture (no shader, no blending).
@@ -81,12 +92,9 @@ class Overlay {
 
   /// Draws `lines` into the band, `width` pixels wide.
   void set(const std::vector<std::string>& lines, int width) {
-    const int h = kPreviewOverlayLinePx * int(lines.size()) + 6;
-    cv::Mat band(h, width, CV_8UC4, cv::Scalar(0, 0, 0, 255));
-    for (std::size_t i = 0; i < lines.size(); ++i) {
-      cv::putText(band, lines[i], cv::Point(4, kPreviewOverlayLinePx * int(i + 1)),
-                  cv::FONT_HERSHEY_SIMPLEX, 0.4, cv::Scalar(255, 255, 255, 255), 1, cv::LINE_AA);
-    }
+    if (width <= 0 || lines.empty()) return;  // a minimised window: keep the last band
+    cv::Mat band = overlayBand(lines, width);
+    const int h = band.rows;
     cv::flip(band, band, 0);  // GL's rows go bottom first
     if (!tex_) {
       glGenTextures(1, &tex_);
@@ -100,15 +108,22 @@ class Overlay {
     h_ = h;
   }
 
-  /// Over the back buffer's top rows (`fb_w` x `fb_h`).
-  void draw(int fb_w, int fb_h) const {
-    if (!tex_) return;
+  /// Over the back buffer's top rows (`fb_w` x `fb_h`). False where GL could not blit it (an
+  /// incomplete framebuffer or a GL error), which the preview reports once and goes on without.
+  [[nodiscard]] bool draw(int fb_w, int fb_h) const {
+    if (!tex_ || fb_w <= 0 || fb_h <= 0) return true;
+    while (glGetError() != GL_NO_ERROR) {
+    }
     glBindFramebuffer(GL_READ_FRAMEBUFFER, fbo_);
     glFramebufferTexture2D(GL_READ_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, tex_, 0);
+    const bool complete = glCheckFramebufferStatus(GL_READ_FRAMEBUFFER) == GL_FRAMEBUFFER_COMPLETE;
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
-    const int w = std::min(w_, fb_w), h = std::min(h_, fb_h);
-    glBlitFramebuffer(0, h_ - h, w, h_, 0, fb_h - h, w, fb_h, GL_COLOR_BUFFER_BIT, GL_NEAREST);
+    if (complete) {
+      const int w = std::min(w_, fb_w), h = std::min(h_, fb_h);
+      glBlitFramebuffer(0, h_ - h, w, h_, 0, fb_h - h, w, fb_h, GL_COLOR_BUFFER_BIT, GL_NEAREST);
+    }
     glBindFramebuffer(GL_FRAMEBUFFER, 0);
+    return complete && glGetError() == GL_NO_ERROR;
   }
 
  private:
@@ -129,6 +144,23 @@ Expected<void> screenshot(const std::filesystem::path& path, int w, int h) {
 }
 
 }  // namespace
+
+std::string previewOverlayView(const physics::MetricParams& metric, const FrameSettings& settings) {
+  return fmt::format("{} | {}{}", metric.describe(), filterName(settings.filter),
+                     settings.doppler ? " | colour shift" : "");
+}
+
+Image previewOverlayBand(const std::vector<std::string>& lines, int width) {
+  const cv::Mat band = overlayBand(lines, width);
+  Image img(band.cols, band.rows);
+  for (int y = 0; y < band.rows; ++y) {
+    for (int x = 0; x < band.cols; ++x) {
+      const cv::Vec4b& p = band.at<cv::Vec4b>(y, x);
+      for (int c = 0; c < 4; ++c) img.px(x, y)[c] = float(p[c]) / 255.0f;
+    }
+  }
+  return img;
+}
 
 Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame frame,
                           const PreviewOptions& options) {
@@ -247,9 +279,7 @@ Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame f
       ms_avg = n == 0 ? ms : 0.9 * ms_avg + 0.1 * ms;
       if (show_overlay) {
         // The frame time four times a second (readable), the view at once when it changes.
-        const std::string view =
-            fmt::format("{} | {}{}", m.describe(), filterName(frame.settings.filter),
-                        frame.settings.doppler ? " | colour shift" : "");
+        const std::string view = previewOverlayView(m, frame.settings);
         if (view != overlay_view || Clock::now() - last_overlay > std::chrono::milliseconds(250)) {
           overlay.set({view, fmt::format("{:.1f} ms a frame ({:.0f} fps)  drag: look, Up/Down: "
                                          "speed, Left/Right: radius, F D O S Esc",
@@ -258,7 +288,12 @@ Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame f
           overlay_view = view;
           last_overlay = Clock::now();
         }
-        overlay.draw(fw, fh);
+        if (!overlay.draw(fw, fh)) {
+          std::fprintf(stderr,
+                       "relcam preview: the overlay could not be drawn on this GL; going on "
+                       "without it\n");
+          show_overlay = false;
+        }
       }
       const bool last = options.max_frames > 0 && n + 1 >= options.max_frames;
       if ((in.screenshot || last) && !options.screenshot.empty()) {

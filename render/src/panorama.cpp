@@ -121,11 +121,24 @@ Rgba sampleCube(const CubeFaces& faces, const Vec3& d) {
   // face's value at that tap's place on this face's plane extended (bilinear there, which lies
   // within a texel of the neighbour's edge), so interpolation stays second order up to the
   // edges and the CPU reference agrees with the GL backend there.
-  auto tap = [&](long i, long j) -> Rgba {
-    if (i >= 0 && i < n && j >= 0 && j < n) return Eigen::Map<const Rgba>(img.px(int(i), int(j)));
+  auto inFace = [&](long k) { return k >= 0 && k < n; };
+  auto edgeTap = [&](long i, long j) -> Rgba {
+    if (inFace(i) && inFace(j)) return Eigen::Map<const Rgba>(img.px(int(i), int(j)));
     const Vec3 e = cubeFaceDirection(p.face, (double(i) + 0.5) / n, (double(j) + 0.5) / n);
     const FacePosition q = facePosition(e, n);
     return faceBilinear(faces[std::size_t(q.face)], q.x, q.y);
+  };
+  // A tap beyond two edges at once (a corner's) would land on a neighbour's edge, where that
+  // face's bilinear clamps half a texel: first order. It is completed from its three
+  // neighbours instead (the 2x2's parallelogram, exact for a linear scene, so second order),
+  // kept non-negative and its coverage within [0, 1] where the scene is not smooth.
+  auto tap = [&](long i, long j) -> Rgba {
+    if (inFace(i) || inFace(j)) return edgeTap(i, j);
+    const long ii = std::clamp(i, 0L, long(n - 1)), jj = std::clamp(j, 0L, long(n - 1));
+    Rgba c = edgeTap(i, jj) + edgeTap(ii, j) - edgeTap(ii, jj);
+    c = c.cwiseMax(0.0f);
+    c[3] = std::min(c[3], 1.0f);
+    return c;
   };
   const long i0 = long(fx), j0 = long(fy);
   return (1 - wy) * ((1 - wx) * tap(i0, j0) + wx * tap(i0 + 1, j0)) +

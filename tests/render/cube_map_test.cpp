@@ -189,6 +189,32 @@ TEST(CubeMap, WritersAndSamplersAreInverses) {
   }
 }
 
+TEST(CubeMap, SeamlessSamplingIsSecondOrderAtTheCorners) {
+  // Directions within a texel of each of the cube's 8 corners, where a bilinear 2x2 reaches
+  // beyond two edges at once: the largest error must fall as the square of the texel size (a
+  // corner tap clamped on its neighbour's edge gave 2.0e-3, 9.2e-4, 4.4e-4 at 24, 48, 96).
+  auto cornerError = [](int n) {
+    const CubeFaces faces = cubeFromFunction(n, smooth);
+    double worst = 0;
+    for (int c = 0; c < 8; ++c) {
+      const Vec3 corner((c & 1) ? 1 : -1, (c & 2) ? 1 : -1, (c & 4) ? 1 : -1);
+      for (int a = -6; a <= 6; ++a) {
+        for (int b = -6; b <= 6; ++b) {
+          // Offsets up to a texel (2/n in face coordinates) along two directions across it.
+          const Vec3 d = (corner + Vec3(a, b, -a - b) * (2.0 / n / 6.0)).normalized();
+          worst = std::max(worst, double((sampleCube(faces, d) - smooth(d)).norm()));
+        }
+      }
+    }
+    return worst;
+  };
+  const double e24 = cornerError(24), e48 = cornerError(48), e96 = cornerError(96);
+  std::printf("corners: error %.2e at 24, %.2e at 48, %.2e at 96\n", e24, e48, e96);
+  EXPECT_GT(e24 / e48, 3.0);
+  EXPECT_GT(e48 / e96, 3.0);
+  EXPECT_LT(e48, 5e-4);
+}
+
 TEST(CubeMap, CrossFacesAreTheRenderersTexelsExactly) {
   // The cross's pixel centres are the renderer's texel centres: converting moves no sample.
   const int n = 16;

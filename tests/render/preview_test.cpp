@@ -136,8 +136,27 @@ TEST(Preview, WindowUnderXvfbShowsTheView) {
   EXPECT_LT(white / area, 0.3);
   const Quality top = compareImages(rows(*with, 0, band), rows(ref8, 0, band), 1.0);
   EXPECT_LT(top.psnr_db, 20.0) << "the band shows the view";
-  std::printf("overlay: %.0f%% black, %zu text pixels; below it PSNR %.1f dB\n",
-              100.0 * black / area, white, below.psnr_db);
+  // The first line (the view, which does not change) reads as the preview drew it: upright and
+  // where it belongs. Its reference flipped top to bottom must not match (the measure can tell).
+  FrameSettings settings;  // relcam preview's default filter, bilinear, no colour shift
+  settings.filter.filter = Filter::kBilinear;
+  const std::string view = previewOverlayView(f.view.metric, settings);
+  EXPECT_NE(view.find("bilinear"), std::string::npos) << view;
+  const Image want = previewOverlayBand({view, ""}, 320);
+  ASSERT_EQ(want.height, band);
+  const int line = kPreviewOverlayLinePx + 3;  // the first line's glyphs and descenders
+  Image flipped = rows(want, 0, line);
+  for (int y = 0; y < line; ++y) {
+    std::copy_n(want.px(0, line - 1 - y), 320 * 4, flipped.px(0, y));
+  }
+  const Quality text = compareImages(rows(*with, 0, line), rows(want, 0, line), 1.0);
+  const Quality upside_down = compareImages(rows(*with, 0, line), flipped, 1.0);
+  EXPECT_GT(text.psnr_db, 30.0) << "the first line is not the view's text, upright";
+  EXPECT_LT(upside_down.psnr_db, text.psnr_db - 10.0);
+  std::printf(
+      "overlay: %.0f%% black, %zu text pixels; below it PSNR %.1f dB; its first line "
+      "against the band drawn directly %.1f dB (flipped %.1f dB)\n",
+      100.0 * black / area, white, below.psnr_db, text.psnr_db, upside_down.psnr_db);
 }
 
 }  // namespace

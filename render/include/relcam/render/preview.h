@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "relcam/common/error.h"
 #include "relcam/render/pipeline.h"
@@ -24,6 +25,15 @@ struct PreviewOptions {
 };
 
 inline constexpr int kPreviewOverlayLinePx = 16;
+
+/// The overlay's first line: the metric, the filter and, where on, the colour shift.
+[[nodiscard]] std::string previewOverlayView(const physics::MetricParams& metric,
+                                             const FrameSettings& settings);
+
+/// The overlay's band as the window shows it: `lines` in white on black, `width` pixels wide,
+/// rows top first, 8-bit sRGB values as floats in [0, 1]. The preview uploads exactly this
+/// (flipped to GL's bottom-first rows); its test compares a screenshot against it.
+[[nodiscard]] Image previewOverlayBand(const std::vector<std::string>& lines, int width);
 
 /// Opens a window of the frame's camera size (needs a display: X11, or Xvfb headless).
 [[nodiscard]] Expected<void> runPreview(const PanoramaSource& panorama, FrameRenderer::Frame frame,
