@@ -188,6 +188,46 @@ struct PairWork {
 
 std::string angleText(double deg) { return fmt::format("{:.3f} deg", deg); }
 
+/// A pair's match as a candidate control point for the .pto: its score is the sum of its two
+/// observations' residuals (px), an estimate of how far apart the true directions of its two
+/// pixels are, since the solved rotations are good to a tenth of a pixel.
+struct CpCandidate {
+  double score = 0;
+  Eigen::Vector2d pa, pb;
+};
+
+/// The control points a pair writes to the .pto. Hugin weights every control point alike, where
+/// the bundle adjustment weights each observation by its keypoint's scale: a coarse keypoint
+/// that the solve keeps (its residual is within its own sigma) can be 2-10 px off, and Hugin
+/// would fit to it. So: none scored above kMaxScorePx, and at most kMax spread over the first
+/// image as cpfind's sieve does (the best in each of kCols x kRows cells, the cells' best first),
+/// then the best of the rest.
+std::vector<CpCandidate> pickControlPoints(std::vector<CpCandidate> c, int width, int height) {
+  constexpr std::size_t kMax = 40;
+  constexpr int kCols = 8, kRows = 5;
+  constexpr double kMaxScorePx = 1.5;
+  std::erase_if(c, [](const CpCandidate& x) { return !(x.score <= kMaxScorePx); });
+  std::stable_sort(c.begin(), c.end(),
+                   [](const CpCandidate& a, const CpCandidate& b) { return a.score < b.score; });
+  std::vector<CpCandidate> out, rest;
+  std::vector<char> taken(kCols * kRows, 0);
+  for (const CpCandidate& x : c) {
+    const int cx =
+        std::clamp(static_cast<int>(x.pa.x() * kCols / std::max(1, width)), 0, kCols - 1);
+    const int cy =
+        std::clamp(static_cast<int>(x.pa.y() * kRows / std::max(1, height)), 0, kRows - 1);
+    char& t = taken[static_cast<std::size_t>(cy * kCols + cx)];
+    if (t || out.size() >= kMax) {
+      rest.push_back(x);
+    } else {
+      t = 1;
+      out.push_back(x);
+    }
+  }
+  for (std::size_t k = 0; k < rest.size() && out.size() < kMax; ++k) out.push_back(rest[k]);
+  return out;
+}
+
 /// Ends a bundle adjustment between iterations when a stop is asked for (SIGTERM).
 class StopCallback final : public ceres::IterationCallback {
  public:
@@ -736,7 +776,7 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
                                                              res.shots[p.a].predicted)
                               : 0.0;
     double ss = 0, pp = 0;
-    std::size_t cp = 0;
+    std::vector<CpCandidate> cps;
     for (const auto& [ka, kb] : p.matches) {
       const long oa = obs_of_key[offset[p.a] + ka], ob = obs_of_key[offset[p.b] + kb];
       if (oa < 0 || ob < 0) continue;
@@ -749,7 +789,10 @@ Expected<StitchResult> stitchCapture(const fs::path& dir, const RigCalibration& 
         sp.max_px = std::max(sp.max_px, z->residual);
         sp.residuals += 1;
       }
-      if (cp++ < 40) res.control_points.push_back({p.a, p.b, x.px, y.px});
+      cps.push_back({x.residual + y.residual, x.px, y.px});
+    }
+    for (const CpCandidate& c : pickControlPoints(cps, cal.width, cal.height)) {
+      res.control_points.push_back({p.a, p.b, c.pa, c.pb});
     }
     if (sp.residuals > 0) {
       sp.rms_px = std::sqrt(ss / static_cast<double>(sp.residuals));

@@ -90,6 +90,22 @@ TEST(Stitch, FullSphereMatchesTheTruth) {
   EXPECT_GT(psnr.caps, 36.0);  // zenith and nadir: no holes, no pinching
   EXPECT_LT(r->rms_px, 0.25);
   EXPECT_TRUE(r->diagnostics.empty());
+  // The .pto's control points: the angle between their two pixels' true directions, in px.
+  // Measured: median 0.079 px, max 0.84 px (each pair's best-scored matches, spread); the
+  // first 40 matches of each pair instead: 0.141 px, 1.72 px.
+  std::vector<double> cp_px;
+  for (const ControlPoint& cp : r->control_points) {
+    const auto ra = c.calibration.lens.unproject(cp.pa), rb = c.calibration.lens.unproject(cp.pb);
+    ASSERT_TRUE(ra && rb);
+    const Eigen::Vector3d wa = c.truth[cp.a] * *ra, wb = c.truth[cp.b] * *rb;
+    cp_px.push_back(std::atan2(wa.cross(wb).norm(), wa.dot(wb)) * c.calibration.lens.brown.fx);
+  }
+  ASSERT_GT(cp_px.size(), 1000u);
+  std::sort(cp_px.begin(), cp_px.end());
+  std::fprintf(stderr, "%zu control points against the truth: median %.3f px, max %.3f px\n",
+               cp_px.size(), cp_px[cp_px.size() / 2], cp_px.back());
+  EXPECT_LT(cp_px[cp_px.size() / 2], 0.11);
+  EXPECT_LT(cp_px.back(), 1.2);
   // Every alpha is 0 or 1 and the values are finite.
   for (std::size_t k = 0; k < r->panorama.rgba.size(); ++k) {
     ASSERT_TRUE(std::isfinite(r->panorama.rgba[k]));
