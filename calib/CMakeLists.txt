@@ -1,7 +1,7 @@
 # calib/: the rig's kinematic calibration with Ceres (docs/calib.md), the stitcher
 # (docs/stitch.md) and the relcam-calib tool.
 find_package(Ceres REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d video)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d video aruco)
 find_package(glfw3 3.3 REQUIRED)
 find_package(OpenGL REQUIRED)
 find_package(OpenImageIO REQUIRED CONFIG)
@@ -10,6 +10,7 @@ add_library(relcam_calib
   src/rig_calibration.cpp
   src/synthetic.cpp
   src/intrinsics.cpp
+  src/charuco.cpp
   src/live_view.cpp
   src/calibration_file.cpp
   src/cli.cpp

@@ -35,8 +35,8 @@ PACKAGES=(
   python3-glad ffmpeg xvfb xauth
   # rig: Maestro over libusb, umockdev kernel-ABI emulation, YAML configs, image codecs
   libusb-1.0-0-dev umockdev libumockdev-dev libyaml-cpp-dev libyaml-dev libopencv-dev libssl-dev
-  # calib: rig calibration and bundle adjustment
-  libceres-dev
+  # calib: rig calibration and bundle adjustment; ChArUco boards (OpenCV's aruco module)
+  libceres-dev libopencv-contrib-dev
   # daemon: sd_notify and the journal (libsystemd), unit checks (systemd-analyze)
   libsystemd-dev systemd
   # cluster: a one-node Slurm cluster for the tests and bench/scale_bench.py (slurmctld, slurmd, munge)

@@ -446,20 +446,61 @@ int runStitch(StitchCli& c, std::ostream& out, std::ostream& err) {
   return c.strict && !r->diagnostics.empty() ? 3 : 0;
 }
 
-Expected<BoardSpec> parseBoard(const std::string& text, double square_mm) {
+/// The board options that intrinsics and simulate-board share.
+struct BoardArgs {
+  std::string board = "9x6";
+  double square_mm = 25;
+  std::string pattern = "chessboard";
+  double marker_mm = 0;
+  std::string dictionary = "DICT_5X5_100";
+};
+
+void addBoardOptions(CLI::App* app, BoardArgs& o) {
+  app->add_option("--board", o.board,
+                  "the board's inner corners, COLSxROWS (a 10 x 7 squares board has 9x6)")
+      ->capture_default_str();
+  app->add_option("--square-mm", o.square_mm,
+                  "the printed squares' side in mm (sets the poses' scale; the lens does not "
+                  "depend on it)")
+      ->capture_default_str();
+  app->add_option("--pattern", o.pattern,
+                  "chessboard (the whole board must be in view) or charuco (a marker in each "
+                  "white square: every corner is identified, so a board partly out of the frame "
+                  "or partly hidden still counts; OpenCV's CharucoBoard of (COLS+1) x (ROWS+1) "
+                  "squares)")
+      ->check(CLI::IsMember({"chessboard", "charuco"}))
+      ->capture_default_str();
+  app->add_option("--marker-mm", o.marker_mm,
+                  "charuco: the markers' side in mm (0 = 0.6 of the square's)")
+      ->capture_default_str();
+  app->add_option("--dictionary", o.dictionary,
+                  "charuco: OpenCV's ArUco dictionary (DICT_4X4_50 ... DICT_7X7_1000, "
+                  "DICT_ARUCO_ORIGINAL)")
+      ->capture_default_str();
+}
+
+Expected<BoardSpec> parseBoard(const BoardArgs& a) {
   BoardSpec b;
   char x = 0;
   char extra = 0;
-  if (std::sscanf(text.c_str(), "%d%c%d%c", &b.cols, &x, &b.rows, &extra) != 3 ||
+  if (std::sscanf(a.board.c_str(), "%d%c%d%c", &b.cols, &x, &b.rows, &extra) != 3 ||
       (x != 'x' && x != 'X') || b.cols < 2 || b.rows < 2 || b.cols > 100 || b.rows > 100) {
     return fail(
         ErrorCode::kInvalidArgument,
-        fmt::format("--board \"{}\": expected COLSxROWS, the inner corners (e.g. 9x6)", text));
+        fmt::format("--board \"{}\": expected COLSxROWS, the inner corners (e.g. 9x6)", a.board));
   }
-  if (!(square_mm > 0)) {
+  if (!(a.square_mm > 0)) {
     return fail(ErrorCode::kInvalidArgument, "--square-mm must be positive");
   }
-  b.square_mm = square_mm;
+  b.square_mm = a.square_mm;
+  if (a.pattern == "charuco") {
+    b.kind = BoardSpec::Kind::kCharuco;
+    b.marker_mm = a.marker_mm;
+    b.dictionary = a.dictionary;
+    if (const std::string e = charucoSpecError(b); !e.empty()) {
+      return fail(ErrorCode::kInvalidArgument, "--pattern charuco: " + e);
+    }
+  }
   return b;
 }
 
@@ -469,8 +510,7 @@ lens::Lens::Model parseModel(const std::string& m) {
 
 struct IntrinsicsCli {
   std::vector<std::string> inputs;
-  std::string board = "9x6";
-  double square_mm = 25;
+  BoardArgs board;
   std::string model = "brown-conrady";
   std::string out;
   double fov_deg = 180;
@@ -482,16 +522,10 @@ struct IntrinsicsCli {
 
 void addIntrinsics(CLI::App* app, IntrinsicsCli& o) {
   app->add_option("IMAGES", o.inputs,
-                  "images of the chessboard, or directories of them (PNG, JPEG, TIFF, BMP; "
+                  "images of the board, or directories of them (PNG, JPEG, TIFF, BMP; "
                   "read as grey, in name order)")
       ->required();
-  app->add_option("--board", o.board,
-                  "the board's inner corners, COLSxROWS (a 10 x 7 squares board has 9x6)")
-      ->capture_default_str();
-  app->add_option("--square-mm", o.square_mm,
-                  "the printed squares' side in mm (sets the "
-                  "poses' scale; the lens does not depend on it)")
-      ->capture_default_str();
+  addBoardOptions(app, o.board);
   app->add_option("--model", o.model, "lens model (common/lens.h)")
       ->check(CLI::IsMember({"brown-conrady", "fisheye"}))
       ->capture_default_str();
@@ -541,7 +575,7 @@ Expected<std::vector<fs::path>> imageFiles(const std::vector<std::string>& input
 }
 
 int runIntrinsics(const IntrinsicsCli& c, std::ostream& out, std::ostream& err) {
-  auto board = parseBoard(c.board, c.square_mm);
+  auto board = parseBoard(c.board);
   if (!board) {
     err << "relcam-calib: " << board.error().message << "\n";
     return 2;
@@ -592,11 +626,15 @@ int runIntrinsics(const IntrinsicsCli& c, std::ostream& out, std::ostream& err) 
           f.string(), img->width, img->height, width, height);
       return 1;
     }
-    auto corners = detectChessboard(*img, *board);
+    auto view = detectBoard(*img, *board);
     err << fmt::format("[{}/{}] {}: {}\n", i + 1, files->size(), f.filename().string(),
-                       corners ? "board found" : "no board");
-    if (corners) {
-      views.push_back({f.filename().string(), std::move(*corners)});
+                       !view ? std::string("no board")
+                       : view->ids.empty()
+                           ? std::string("board found")
+                           : fmt::format("{} of {} corners", view->ids.size(), board->count()));
+    if (view) {
+      view->name = f.filename().string();
+      views.push_back(std::move(*view));
     } else {
       missed.push_back(f.filename().string());
     }
@@ -611,9 +649,15 @@ int runIntrinsics(const IntrinsicsCli& c, std::ostream& out, std::ostream& err) 
     for (const auto& m : missed) list += (list.empty() ? "" : ", ") + m;
     cal->diagnostics.insert(
         cal->diagnostics.begin(),
-        fmt::format("no {} board found in {} of {} images ({}): the whole board must be in "
-                    "view, sharp and not overexposed",
-                    c.board, missed.size(), files->size(), list));
+        board->kind == BoardSpec::Kind::kCharuco
+            ? fmt::format("no {} ChArUco board ({}) found in {} of {} images ({}): at least 8 "
+                          "corners must be identified; check --dictionary and --board, "
+                          "sharpness and exposure",
+                          c.board.board, board->dictionary, missed.size(), files->size(), list)
+            : fmt::format("no {} board found in {} of {} images ({}): the whole board must be in "
+                          "view, sharp and not overexposed (--pattern charuco accepts a board "
+                          "partly out of view)",
+                          c.board.board, missed.size(), files->size(), list));
   }
   out << fmt::format("lens ({}), {}x{}:\n", c.model, width, height);
   const auto v = lensToArray(cal->lens);
@@ -643,8 +687,7 @@ int runIntrinsics(const IntrinsicsCli& c, std::ostream& out, std::ostream& err) 
 
 struct SimBoardCli {
   std::string out;
-  std::string board = "9x6";
-  double square_mm = 25;
+  BoardArgs board;
   std::string model = "brown-conrady";
   int width = 640, height = 480;
   double fov_deg = 0;
@@ -656,8 +699,7 @@ struct SimBoardCli {
 void addSimBoard(CLI::App* app, SimBoardCli& o) {
   app->add_option("--out", o.out, "directory to write board-NN.png and truth.yaml into")
       ->required();
-  app->add_option("--board", o.board, "inner corners, COLSxROWS")->capture_default_str();
-  app->add_option("--square-mm", o.square_mm, "square side in mm")->capture_default_str();
+  addBoardOptions(app, o.board);
   app->add_option("--model", o.model,
                   "the simulated lens: brown-conrady (k1 -0.12, k2 0.03, p1 5e-4, p2 -3e-4) or "
                   "fisheye (equidistant, k1 -0.01, k2 0.002)")
@@ -679,7 +721,7 @@ void addSimBoard(CLI::App* app, SimBoardCli& o) {
 }
 
 int runSimBoard(const SimBoardCli& c, std::ostream& out, std::ostream& err) {
-  auto board = parseBoard(c.board, c.square_mm);
+  auto board = parseBoard(c.board);
   if (!board) {
     err << "relcam-calib: " << board.error().message << "\n";
     return 2;

@@ -17,6 +17,7 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
+#include "charuco.h"
 #include "median.h"
 #include "relcam/common/atomic_file.h"
 #include "solver_options.h"
@@ -64,15 +65,24 @@ struct Start {
   std::vector<std::array<double, 6>> poses;  ///< angle-axis, t (OpenCV camera frame, mm)
 };
 
-std::vector<std::vector<cv::Point3f>> objectPoints(const BoardSpec& b, std::size_t views) {
-  std::vector<cv::Point3f> one;
-  for (int j = 0; j < b.rows; ++j) {
-    for (int i = 0; i < b.cols; ++i) {
-      const Eigen::Vector3d c = b.corner(i, j);
+/// Board-frame point of a view's k-th corner (its id, or k where the view has every corner).
+Eigen::Vector3d boardPoint(const BoardSpec& b, const BoardView& v, std::size_t k) {
+  const int id = v.ids.empty() ? static_cast<int>(k) : v.ids[k];
+  return b.corner(id % b.cols, id / b.cols);
+}
+
+std::vector<std::vector<cv::Point3f>> objectPoints(const BoardSpec& b,
+                                                   const std::vector<BoardView>& views) {
+  std::vector<std::vector<cv::Point3f>> out;
+  for (const auto& v : views) {
+    std::vector<cv::Point3f> one;
+    for (std::size_t k = 0; k < v.corners.size(); ++k) {
+      const Eigen::Vector3d c = boardPoint(b, v, k);
       one.emplace_back(static_cast<float>(c.x()), static_cast<float>(c.y()), 0.f);
     }
+    out.push_back(std::move(one));
   }
-  return std::vector<std::vector<cv::Point3f>>(views, one);
+  return out;
 }
 
 std::vector<std::vector<cv::Point2f>> imagePoints(const std::vector<BoardView>& views) {
@@ -92,7 +102,6 @@ std::vector<std::vector<cv::Point2f>> imagePoints(const std::vector<BoardView>& 
 bool posesFromLens(const lens::Lens& l, const BoardSpec& board, const std::vector<BoardView>& views,
                    std::vector<std::array<double, 6>>& poses) {
   poses.clear();
-  const auto obj = objectPoints(board, 1)[0];
   for (const auto& v : views) {
     std::vector<cv::Point3f> o;
     std::vector<cv::Point2f> n;
@@ -101,7 +110,8 @@ bool posesFromLens(const lens::Lens& l, const BoardSpec& board, const std::vecto
       if (!ray || !((*ray).x() > 1e-3)) continue;
       n.emplace_back(static_cast<float>(-ray->y() / ray->x()),
                      static_cast<float>(-ray->z() / ray->x()));
-      o.push_back(obj[k]);
+      const Eigen::Vector3d c = boardPoint(board, v, k);
+      o.emplace_back(static_cast<float>(c.x()), static_cast<float>(c.y()), 0.f);
     }
     if (n.size() < 6) return false;
     cv::Mat rvec, tvec;
@@ -125,8 +135,8 @@ Expected<Start> startPinhole(int width, int height, const BoardSpec& board,
   cv::Mat k, d;
   std::vector<cv::Mat> rvecs, tvecs;
   try {
-    cv::calibrateCamera(objectPoints(board, views.size()), imagePoints(views),
-                        cv::Size(width, height), k, d, rvecs, tvecs, flags);
+    cv::calibrateCamera(objectPoints(board, views), imagePoints(views), cv::Size(width, height), k,
+                        d, rvecs, tvecs, flags);
   } catch (const cv::Exception& e) {
     return fail(ErrorCode::kInvalidArgument,
                 fmt::format("the closed-form start failed (OpenCV: {}); the views may be "
@@ -157,7 +167,7 @@ Expected<Start> startFisheye(int width, int height, const BoardSpec& board,
   try {
     std::vector<std::vector<cv::Point3d>> obj;
     std::vector<std::vector<cv::Point2d>> img;
-    for (const auto& view : objectPoints(board, views.size())) {
+    for (const auto& view : objectPoints(board, views)) {
       obj.emplace_back(view.begin(), view.end());
     }
     for (const auto& view : imagePoints(views)) img.emplace_back(view.begin(), view.end());
@@ -208,15 +218,11 @@ Fit residuals(const std::vector<BoardView>& views, const BoardSpec& board,
   Fit f;
   for (std::size_t v = 0; v < views.size(); ++v) {
     std::vector<double> r;
-    for (int j = 0; j < board.rows; ++j) {
-      for (int i = 0; i < board.cols; ++i) {
-        const std::size_t k = static_cast<std::size_t>(i + board.cols * j);
-        const BoardCornerCost<LensT> c{board.corner(i, j), views[v].corners[k]};
-        double res[2];
-        r.push_back(c(lensp.data(), poses[v].data(), res)
-                        ? std::hypot(res[0], res[1])
-                        : std::numeric_limits<double>::infinity());
-      }
+    for (std::size_t k = 0; k < views[v].corners.size(); ++k) {
+      const BoardCornerCost<LensT> c{boardPoint(board, views[v], k), views[v].corners[k]};
+      double res[2];
+      r.push_back(c(lensp.data(), poses[v].data(), res) ? std::hypot(res[0], res[1])
+                                                        : std::numeric_limits<double>::infinity());
     }
     f.per_view.push_back(std::move(r));
   }
@@ -298,14 +304,11 @@ Expected<IntrinsicsCalibration> solve(int width, int height, const BoardSpec& bo
   po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem problem(po);
   for (std::size_t v = 0; v < views.size(); ++v) {
-    for (int j = 0; j < board.rows; ++j) {
-      for (int i = 0; i < board.cols; ++i) {
-        const std::size_t k = static_cast<std::size_t>(i + board.cols * j);
-        auto* cost = new ceres::AutoDiffCostFunction<BoardCornerCost<LensT>, 2, kL, 6>(
-            new BoardCornerCost<LensT>{board.corner(i, j), views[v].corners[k]});
-        problem.AddResidualBlock(cost, new ceres::HuberLoss(opt.huber_px), lensp.data(),
-                                 poses[v].data());
-      }
+    for (std::size_t k = 0; k < views[v].corners.size(); ++k) {
+      auto* cost = new ceres::AutoDiffCostFunction<BoardCornerCost<LensT>, 2, kL, 6>(
+          new BoardCornerCost<LensT>{boardPoint(board, views[v], k), views[v].corners[k]});
+      problem.AddResidualBlock(cost, new ceres::HuberLoss(opt.huber_px), lensp.data(),
+                               poses[v].data());
     }
   }
   std::vector<int> fixed, free_cols;
@@ -325,9 +328,10 @@ Expected<IntrinsicsCalibration> solve(int width, int height, const BoardSpec& bo
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
   if (opt.progress) {
+    std::size_t corners = 0;
+    for (const auto& v : views) corners += v.corners.size();
     opt.progress(fmt::format("board fit: {} views, {} corners, {} iterations, {}", views.size(),
-                             views.size() * static_cast<std::size_t>(board.count()),
-                             summary.iterations.size(), summary.message));
+                             corners, summary.iterations.size(), summary.message));
   }
   if (!summary.IsSolutionUsable()) {
     return fail(ErrorCode::kInvalidArgument, "the board fit failed: " + summary.message);
@@ -529,14 +533,7 @@ std::optional<std::vector<Eigen::Vector2d>> detectChessboard(const GrayImage& im
                         cv::norm(a - corners[static_cast<std::size_t>(i + board.cols * (j + 1))]));
     }
   }
-  const int win = std::clamp(static_cast<int>(side / 3), 2, 15);
-  try {
-    cv::Mat smooth;
-    m.convertTo(smooth, CV_32F);
-    cv::GaussianBlur(smooth, smooth, cv::Size(0, 0), 1.0);
-    cv::cornerSubPix(smooth, corners, cv::Size(win, win), cv::Size(-1, -1),
-                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 100, 1e-4));
-  } catch (const cv::Exception&) {
+  if (!detail::refineSaddles(m, corners, std::clamp(static_cast<int>(side / 3), 2, 15))) {
     return std::nullopt;
   }
   std::vector<Eigen::Vector2d> out;
@@ -557,10 +554,32 @@ Expected<IntrinsicsCalibration> calibrateIntrinsics(int width, int height, const
                             board.cols, board.rows, board.square_mm));
   }
   for (const auto& v : views) {
-    if (v.corners.size() != static_cast<std::size_t>(board.count())) {
+    if (v.ids.empty()) {
+      if (v.corners.size() != static_cast<std::size_t>(board.count())) {
+        return fail(ErrorCode::kInvalidArgument,
+                    fmt::format("intrinsics: view {} has {} corners, the {}x{} board {}", v.name,
+                                v.corners.size(), board.cols, board.rows, board.count()));
+      }
+      continue;
+    }
+    std::vector<char> seen(static_cast<std::size_t>(board.count()), 0);
+    if (v.ids.size() != v.corners.size()) {
       return fail(ErrorCode::kInvalidArgument,
-                  fmt::format("intrinsics: view {} has {} corners, the {}x{} board {}", v.name,
-                              v.corners.size(), board.cols, board.rows, board.count()));
+                  fmt::format("intrinsics: view {} has {} corners and {} ids", v.name,
+                              v.corners.size(), v.ids.size()));
+    }
+    for (int id : v.ids) {
+      if (id < 0 || id >= board.count() || seen[static_cast<std::size_t>(id)]++) {
+        return fail(ErrorCode::kInvalidArgument,
+                    fmt::format("intrinsics: view {}: corner id {} is repeated or not on the "
+                                "{}x{} board",
+                                v.name, id, board.cols, board.rows));
+      }
+    }
+    if (v.corners.size() < 6) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("intrinsics: view {} has {} corners; a view needs at least 6", v.name,
+                              v.corners.size()));
     }
   }
   if (views.size() < 3) {
@@ -628,7 +647,7 @@ RigCalibration asRigCalibration(const IntrinsicsCalibration& c) {
   r.unobservable = c.unobservable;
   r.diagnostics = c.diagnostics;
   r.diagnostics.emplace_back(
-      "intrinsics only (relcam-calib intrinsics, a chessboard): the head's kinematics are "
+      "intrinsics only (relcam-calib intrinsics, a board): the head's kinematics are "
       "nominal; relcam-calib rig --intrinsics this file calibrates them with this lens");
   r.solve_seconds = c.solve_seconds;
   return r;
@@ -689,10 +708,22 @@ GrayImage renderBoard(const lens::Lens& l, int width, int height, const BoardSpe
     }
   }
   const double sq = board.square_mm;
+  // A ChArUco board's squares and markers: OpenCV's drawing, nearest texel (kTex texels a
+  // square, far finer than the 16 samples a pixel resolve at the boards' sizes in the image).
+  constexpr int kTex = 64;
+  const cv::Mat tex =
+      board.kind == BoardSpec::Kind::kCharuco ? detail::charucoImage(board, kTex) : cv::Mat();
   auto shade = [&](const Eigen::Vector2d& p) {
     const double i = std::floor(p.x() / sq), j = std::floor(p.y() / sq);
     if (i < -2 || j < -2 || i > board.cols || j > board.rows) return 128.0;          // background
     if (i < -1 || j < -1 || i > board.cols - 1 || j > board.rows - 1) return 230.0;  // margin
+    if (!tex.empty()) {
+      const int u =
+          std::clamp(static_cast<int>(std::floor((p.x() / sq + 1) * kTex)), 0, tex.cols - 1);
+      const int v =
+          std::clamp(static_cast<int>(std::floor((p.y() / sq + 1) * kTex)), 0, tex.rows - 1);
+      return tex.at<std::uint8_t>(v, u) < 128 ? 20.0 : 230.0;
+    }
     return (static_cast<long long>(i + j) % 2 == 0) ? 20.0 : 230.0;
   };
   GrayImage img;

@@ -50,7 +50,7 @@ std::vector<BoardView> renderViews(const lens::Lens& l, const BoardSpec& b,
   for (std::size_t i = 0; i < poses.size(); ++i) {
     const GrayImage img = renderBoard(l, kW, kH, b, poses[i], 1.0, 10 + i);
     auto c = detectChessboard(img, b);
-    if (c) views.push_back({"view-" + std::to_string(i), std::move(*c)});
+    if (c) views.push_back({"view-" + std::to_string(i), std::move(*c), {}});
   }
   if (found) *found = static_cast<int>(views.size());
   return views;
@@ -133,6 +133,108 @@ TEST(Intrinsics, RecoversABrownConradyLens) {
   EXPECT_GT(cal->coverage, 0.6);
 }
 
+BoardSpec charucoSpec() {
+  BoardSpec b;
+  b.kind = BoardSpec::Kind::kCharuco;
+  return b;  // 9 x 6 inner corners: 10 x 7 squares, 35 markers of DICT_5X5_100
+}
+
+// A ChArUco board's corners are identified (each id's corner where the lens puts it) and
+// located as finely as the chessboard's, also where part of the board is out of the frame,
+// which the chessboard's detector refuses.
+TEST(Intrinsics, CharucoCornersAreIdentifiedAlsoOnABoardPartlyOutOfTheFrame) {
+  const BoardSpec b = charucoSpec();
+  ASSERT_EQ(charucoSpecError(b), "");
+  const lens::Lens l = truePinhole();
+  auto poses = boardPoses(l, kW, kH, b, 6);
+  // The last three pushed a third of the way out of the frame (left, right, down).
+  poses[3].t_mm.y() += 140;
+  poses[4].t_mm.y() -= 140;
+  poses[5].t_mm.z() -= 150;
+  double worst = 0, sum2 = 0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    const GrayImage img = renderBoard(l, kW, kH, b, poses[i], 1.0, 3 + i);
+    const auto v = detectCharuco(img, b);
+    ASSERT_TRUE(v) << "view " << i;
+    const auto truth = projectBoard(l, b, poses[i]);
+    std::printf("view %zu: %zu of %d corners\n", i, v->ids.size(), b.count());
+    EXPECT_GE(v->ids.size(), 12u) << "view " << i;
+    if (i >= 3) {
+      EXPECT_FALSE(detectChessboard(img, b)) << "view " << i;
+    }
+    for (std::size_t k = 0; k < v->ids.size(); ++k) {
+      const auto& t = truth[static_cast<std::size_t>(v->ids[k])];
+      ASSERT_TRUE(t);
+      const double e = (v->corners[k] - *t).norm();
+      worst = std::max(worst, e);
+      sum2 += e * e;
+      ++n;
+    }
+  }
+  const double rms = std::sqrt(sum2 / static_cast<double>(n));
+  std::printf("ChArUco: %zu corners, error RMS %.3f px, max %.3f px\n", n, rms, worst);
+  // Measured: 198 corners (50, 47, 35 of 54 on the whole boards; 15, 15, 36 on the clipped
+  // ones), RMS 0.079 px, max 0.24 px: twice the chessboard's RMS (0.037 px above), as the
+  // saddle's window must stay clear of the markers (0.6 of a square).
+  EXPECT_LT(rms, 0.11);
+  EXPECT_LT(worst, 0.35);
+  // Bad specs are named, and detect nothing.
+  BoardSpec big = b;
+  big.cols = 15;
+  big.rows = 15;
+  EXPECT_NE(charucoSpecError(big).find("more than"), std::string::npos) << charucoSpecError(big);
+  BoardSpec unknown = b;
+  unknown.dictionary = "DICT_9X9";
+  EXPECT_NE(charucoSpecError(unknown).find("unknown"), std::string::npos);
+  EXPECT_FALSE(detectCharuco(renderBoard(l, kW, kH, b, poses[0]), unknown));
+  GrayImage blank{kW, kH, std::vector<std::uint8_t>(kW * kH, 128)};
+  EXPECT_FALSE(detectCharuco(blank, b));
+}
+
+// The lens from ChArUco views, a third of them partly out of the frame (the corners reach the
+// image's edges, where the distortion is largest).
+TEST(Intrinsics, RecoversABrownConradyLensFromCharucoViews) {
+  const BoardSpec b = charucoSpec();
+  const lens::Lens truth = truePinhole();
+  auto poses = boardPoses(truth, kW, kH, b, 24);
+  for (std::size_t i = 0; i < poses.size(); i += 3) poses[i].t_mm.y() += (i % 2 ? 120 : -120);
+  std::vector<BoardView> views;
+  std::size_t partial = 0;
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    auto v = detectCharuco(renderBoard(truth, kW, kH, b, poses[i], 1.0, 10 + i), b);
+    if (!v) continue;
+    partial += v->ids.size() < static_cast<std::size_t>(b.count());
+    v->name = "view-" + std::to_string(i);
+    views.push_back(std::move(*v));
+  }
+  ASSERT_GE(views.size(), 22u);
+  EXPECT_GE(partial, 8u);
+  auto cal = calibrateIntrinsics(kW, kH, b, views, {});
+  ASSERT_TRUE(cal) << cal.error().message;
+  const auto& e = cal->lens.brown;
+  const auto& t = truth.brown;
+  std::printf("ChArUco: fx %.4f (truth %.4f) +- %.4f, k1 %.5f (%.5f), RMS %.3f px\n", e.fx, t.fx,
+              cal->lens_std[0], e.k1, t.k1, cal->rms_px);
+  // Measured (24 views, 8 of them clipped): fx -0.035 %, fy -0.056 % (sigma 0.05 %: the
+  // corners' scatter is twice the chessboard's), k1 -0.11991, RMS 0.080 px.
+  EXPECT_NEAR(e.fx / t.fx, 1.0, 8e-4);
+  EXPECT_NEAR(e.fy / t.fy, 1.0, 8e-4);
+  EXPECT_LT(std::abs(e.fx - t.fx), 4 * cal->lens_std[0]);
+  EXPECT_NEAR(e.cx, t.cx, 1.0);
+  EXPECT_NEAR(e.cy, t.cy, 1.0);
+  EXPECT_NEAR(e.k1, t.k1, 0.005);
+  EXPECT_NEAR(e.k2, t.k2, 0.02);
+  EXPECT_LT(cal->rms_px, 0.12);
+  EXPECT_TRUE(cal->covariance_ok);
+  // A view with a repeated id is refused by name.
+  auto bad = views;
+  bad[0].ids[1] = bad[0].ids[0];
+  auto r = calibrateIntrinsics(kW, kH, b, bad, {});
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("repeated"), std::string::npos) << r.error().message;
+}
+
 TEST(Intrinsics, RecoversAFisheyeLens) {
   const BoardSpec b;
   const lens::Lens truth = trueFisheye();
@@ -161,7 +263,7 @@ TEST(Intrinsics, TooFewViewsIsAnError) {
   auto cal = calibrateIntrinsics(kW, kH, b, views, {});
   ASSERT_FALSE(cal);
   EXPECT_NE(cal.error().message.find("at least 3 views"), std::string::npos) << cal.error().message;
-  std::vector<BoardView> wrong = {{"a", {}}, {"b", {}}, {"c", {}}};
+  std::vector<BoardView> wrong = {{"a", {}, {}}, {"b", {}, {}}, {"c", {}, {}}};
   auto w = calibrateIntrinsics(kW, kH, b, wrong, {});
   ASSERT_FALSE(w);
   EXPECT_NE(w.error().message.find("view a has 0 corners"), std::string::npos);
@@ -215,6 +317,35 @@ TEST(Intrinsics, ABadViewIsNamed) {
 
 using fixtures::CliRun;
 CliRun run(const std::vector<std::string>& args) { return fixtures::runCalib(args); }
+
+TEST(IntrinsicsCli, CharucoBoardsThroughTheTool) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("relcam-charuco-cli-" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  const CliRun sim =
+      run({"simulate-board", "--out", dir.string(), "--views", "12", "--pattern", "charuco"});
+  ASSERT_EQ(sim.rc, 0) << sim.err;
+  const fs::path cal_path = dir / "lens.yaml";
+  const CliRun r =
+      run({"intrinsics", dir.string(), "--pattern", "charuco", "--out", cal_path.string()});
+  ASSERT_EQ(r.rc, 0) << r.err << r.out;
+  EXPECT_NE(r.err.find(" of 54 corners"), std::string::npos) << r.err;
+  auto truth = readCalibration(dir / "truth.yaml");
+  auto got = readCalibration(cal_path);
+  ASSERT_TRUE(truth && got);
+  EXPECT_NEAR(got->lens.brown.fx / truth->lens.brown.fx, 1.0, 1e-3);
+  EXPECT_NEAR(got->lens.brown.k1, truth->lens.brown.k1, 0.005);
+  // A dictionary OpenCV does not have, or one too small for the board: exit 2, named.
+  const CliRun bad = run({"intrinsics", dir.string(), "--pattern", "charuco", "--dictionary",
+                          "DICT_3X3", "--out", cal_path.string()});
+  EXPECT_EQ(bad.rc, 2);
+  EXPECT_NE(bad.err.find("unknown ArUco dictionary \"DICT_3X3\""), std::string::npos) << bad.err;
+  const CliRun small = run({"intrinsics", dir.string(), "--pattern", "charuco", "--dictionary",
+                            "DICT_4X4_50", "--board", "11x8", "--out", cal_path.string()});
+  EXPECT_EQ(small.rc, 2);
+  EXPECT_NE(small.err.find("more than DICT_4X4_50's 50"), std::string::npos) << small.err;
+  fs::remove_all(dir);
+}
 
 TEST(IntrinsicsCli, SimulatedBoardsThroughTheTool) {
   const fs::path dir =

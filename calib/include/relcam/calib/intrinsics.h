@@ -30,11 +30,21 @@
 
 namespace relcam::calib {
 
-/// A printed chessboard: inner corner counts and the square size.
+/// A printed board: a chessboard, or a ChArUco board (a chessboard with an ArUco marker in
+/// each white square, so that every corner is identified and a board partly out of the frame,
+/// or partly hidden, still gives its visible corners). Both are described by their inner
+/// corners: a ChArUco board of (cols + 1) x (rows + 1) squares, as OpenCV's
+/// CharucoBoard::create(cols + 1, rows + 1, ...), whose corner id k is corner
+/// (k mod cols, k div cols) here.
 struct BoardSpec {
+  enum class Kind { kChessboard, kCharuco };
+  Kind kind = Kind::kChessboard;
   int cols = 9;  ///< inner corners along a row (x)
   int rows = 6;  ///< inner corners down a column (y)
   double square_mm = 25.0;
+  /// ChArUco: the markers' side (mm; 0 = 0.6 of the square's) and OpenCV's dictionary name.
+  double marker_mm = 0;
+  std::string dictionary = "DICT_5X5_100";
   /// Corner i + cols j in the board frame (mm).
   [[nodiscard]] Eigen::Vector3d corner(int i, int j) const {
     return {i * square_mm, j * square_mm, 0};
@@ -64,7 +74,21 @@ struct GrayImage {
 struct BoardView {
   std::string name;  ///< for messages (the file name)
   std::vector<Eigen::Vector2d> corners;
+  /// Which corner each one is (i + cols j); empty: every corner of the board, in order.
+  std::vector<int> ids;
 };
+
+/// The ChArUco board's identified inner corners in `img`, sub-pixel (OpenCV's aruco marker
+/// detection, then interpolateCornersCharuco from the markers' local homographies), in relcam
+/// pixels; nullopt when fewer than `min_corners` are found, or the spec names no known
+/// dictionary, or the board has more markers than the dictionary.
+[[nodiscard]] std::optional<BoardView> detectCharuco(const GrayImage& img, const BoardSpec& board,
+                                                     int min_corners = 8);
+/// The board of either kind in `img` (detectChessboard: the whole board, or detectCharuco).
+[[nodiscard]] std::optional<BoardView> detectBoard(const GrayImage& img, const BoardSpec& board);
+/// Why a ChArUco spec cannot be used (an unknown dictionary, too many markers for it, markers
+/// not smaller than the squares), or empty.
+[[nodiscard]] std::string charucoSpecError(const BoardSpec& board);
 
 struct IntrinsicsOptions {
   lens::Lens::Model model = lens::Lens::Model::kBrownConrady;
@@ -112,7 +136,8 @@ struct IntrinsicsCalibration {
 };
 
 /// Calibrates the lens from the views of one board in images of `width` x `height`. Fails
-/// (kInvalidArgument) with fewer than three views, or views with the wrong corner count.
+/// (kInvalidArgument) with fewer than three views, a view without ids whose corner count is not
+/// the board's, or a view with ids out of range, repeated, or fewer than 6 corners.
 [[nodiscard]] Expected<IntrinsicsCalibration> calibrateIntrinsics(
     int width, int height, const BoardSpec& board, const std::vector<BoardView>& views,
     const IntrinsicsOptions& options);
@@ -123,8 +148,9 @@ struct IntrinsicsCalibration {
 /// --intrinsics starts from (and holds) this lens.
 [[nodiscard]] RigCalibration asRigCalibration(const IntrinsicsCalibration& cal);
 
-/// A simulated view of the board for tests and the demo: the lens renders a board with a
-/// white margin of one square on a mid-grey background, antialiased (16 samples a pixel, n-rooks),
+/// A simulated view of the board for tests and the demo: the lens renders a board (a ChArUco
+/// board's markers from OpenCV's own drawing of it) with a white margin of one square on a
+/// mid-grey background, antialiased (16 samples a pixel, n-rooks),
 /// with Gaussian noise of `noise` grey levels (seeded).
 struct BoardPose {
   Eigen::Matrix3d board_to_camera = Eigen::Matrix3d::Identity();

@@ -1,0 +1,24 @@
+#pragma once
+// ChArUco boards through OpenCV's aruco module (calib/src only; includes OpenCV).
+
+#include <opencv2/aruco/charuco.hpp>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "relcam/calib/intrinsics.h"
+
+namespace relcam::calib::detail {
+
+/// OpenCV's board for `spec` (kind ignored), or null where charucoSpecError() is not empty.
+[[nodiscard]] cv::Ptr<cv::aruco::CharucoBoard> charucoBoard(const BoardSpec& spec);
+
+/// OpenCV's drawing of the board, `px_per_square` pixels a square, no margin: pixel (u, v)
+/// covers the board-frame point ((u + 0.5) / px_per_square - 1, (v + 0.5) / px_per_square - 1)
+/// squares (the board frame's origin is the first inner corner). Empty where the spec is bad.
+[[nodiscard]] cv::Mat charucoImage(const BoardSpec& spec, int px_per_square);
+
+/// Refines chessboard saddles in place: cornerSubPix on a float copy of the 8-bit grey `m`
+/// smoothed by a 1 px Gaussian, half-window `win` px, to 1e-4 px; false if OpenCV throws.
+[[nodiscard]] bool refineSaddles(const cv::Mat& m, std::vector<cv::Point2f>& corners, int win);
+
+}  // namespace relcam::calib::detail
