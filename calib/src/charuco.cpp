@@ -67,6 +67,9 @@ std::string charucoSpecError(const BoardSpec& b) {
     return fmt::format("a board of {}x{} squares has {} markers, more than {}'s {}", b.cols + 1,
                        b.rows + 1, markerCount(b), b.dictionary, size);
   }
+  if (b.marker_mm < 0) {
+    return fmt::format("the markers' side ({} mm) is negative", b.marker_mm);
+  }
   if (!(markerMm(b) < b.square_mm)) {
     return fmt::format("the markers ({} mm) must be smaller than the squares ({} mm)", markerMm(b),
                        b.square_mm);
@@ -91,12 +94,21 @@ cv::Mat charucoImage(const BoardSpec& b, int px_per_square) {
   return img;
 }
 
-bool refineSaddles(const cv::Mat& m, std::vector<cv::Point2f>& corners, int win) {
-  if (corners.empty()) return true;
+cv::Mat saddleImage(const cv::Mat& m) {
+  cv::Mat smooth;
   try {
-    cv::Mat smooth;
     m.convertTo(smooth, CV_32F);
     cv::GaussianBlur(smooth, smooth, cv::Size(0, 0), 1.0);
+  } catch (const cv::Exception&) {
+    return {};
+  }
+  return smooth;
+}
+
+bool refineSaddles(const cv::Mat& smooth, std::vector<cv::Point2f>& corners, int win) {
+  if (corners.empty()) return true;
+  if (smooth.empty()) return false;
+  try {
     cv::cornerSubPix(smooth, corners, cv::Size(win, win), cv::Size(-1, -1),
                      cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 100, 1e-4));
   } catch (const cv::Exception&) {
@@ -124,11 +136,15 @@ std::optional<BoardView> detectCharuco(const GrayImage& img, const BoardSpec& b,
   params->adaptiveThreshWinSizeMax = 53;
   params->adaptiveThreshWinSizeStep = 5;
   params->perspectiveRemovePixelPerCell = 8;
-  cv::aruco::detectMarkers(m, board->dictionary, marker_corners, marker_ids, params);
-  if (marker_ids.empty()) return std::nullopt;
   std::vector<cv::Point2f> corners;
   std::vector<int> ids;
-  cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, m, board, corners, ids);
+  try {
+    cv::aruco::detectMarkers(m, board->dictionary, marker_corners, marker_ids, params);
+    if (marker_ids.empty()) return std::nullopt;
+    cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, m, board, corners, ids);
+  } catch (const cv::Exception&) {
+    return std::nullopt;
+  }
   if (static_cast<int>(ids.size()) < min_corners) return std::nullopt;
   // OpenCV refines the interpolated corners to 0.1 px only (its default DetectorParameters):
   // refined again as the chessboard's are, in a window inside the four squares around each
@@ -161,6 +177,7 @@ std::optional<BoardView> detectCharuco(const GrayImage& img, const BoardSpec& b,
   // A corner whose window (and the smoothing's reach) would leave the image, or that the
   // refinement moves by more than its window, is dropped.
   std::vector<char> keep(ids.size(), 0);
+  const cv::Mat smooth = detail::saddleImage(m);
   for (std::size_t a = 0; a < ids.size(); ++a) {
     std::vector<cv::Point2f> one{corners[a]};
     const double s = side[a] > 0 ? side[a] : typical;
@@ -170,7 +187,7 @@ std::optional<BoardView> detectCharuco(const GrayImage& img, const BoardSpec& b,
         one[0].y > static_cast<float>(m.rows) - reach) {
       continue;
     }
-    if (!detail::refineSaddles(m, one, win)) return std::nullopt;
+    if (!detail::refineSaddles(smooth, one, win)) return std::nullopt;
     if (cv::norm(one[0] - corners[a]) > win) continue;
     corners[a] = one[0];
     keep[a] = 1;

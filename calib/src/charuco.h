@@ -17,8 +17,11 @@ namespace relcam::calib::detail {
 /// squares (the board frame's origin is the first inner corner). Empty where the spec is bad.
 [[nodiscard]] cv::Mat charucoImage(const BoardSpec& spec, int px_per_square);
 
-/// Refines chessboard saddles in place: cornerSubPix on a float copy of the 8-bit grey `m`
-/// smoothed by a 1 px Gaussian, half-window `win` px, to 1e-4 px; false if OpenCV throws.
-[[nodiscard]] bool refineSaddles(const cv::Mat& m, std::vector<cv::Point2f>& corners, int win);
+/// The image chessboard saddles are refined on: a float copy of the 8-bit grey `m` smoothed by
+/// a 1 px Gaussian (empty if OpenCV throws).
+[[nodiscard]] cv::Mat saddleImage(const cv::Mat& m);
+/// Refines chessboard saddles in place on `smooth` (saddleImage): cornerSubPix, half-window
+/// `win` px, to 1e-4 px; false if OpenCV throws.
+[[nodiscard]] bool refineSaddles(const cv::Mat& smooth, std::vector<cv::Point2f>& corners, int win);
 
 }  // namespace relcam::calib::detail

@@ -865,7 +865,8 @@ int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostr
   IntrinsicsCli intr_opt;
   CLI::App* intr_cmd = app.add_subcommand(
       "intrinsics",
-      "calibrate the lens from images of a chessboard (OpenCV's detection and closed-form "
+      "calibrate the lens from images of a chessboard or ChArUco board (OpenCV's detection and "
+      "closed-form "
       "start, refined in Ceres): prints each parameter with its standard deviation, the "
       "residuals per view and what to improve; writes CAL.yaml for rig --intrinsics");
   addIntrinsics(intr_cmd, intr_opt);
@@ -890,10 +891,10 @@ int calibMain(const std::vector<std::string>& args, std::ostream& out, std::ostr
       "and the calibration's plate advice, for adjusting the camera on its plate by eye");
   addLive(live_cmd, live_opt);
   SimBoardCli sim_opt;
-  CLI::App* sim_cmd = app.add_subcommand(
-      "simulate-board",
-      "render chessboard images through a known lens (and write it as truth.yaml), to try "
-      "intrinsics without a camera");
+  CLI::App* sim_cmd = app.add_subcommand("simulate-board",
+                                         "render chessboard or ChArUco images through a known lens "
+                                         "(and write it as truth.yaml), to try "
+                                         "intrinsics without a camera");
   addSimBoard(sim_cmd, sim_opt);
 
   std::vector<std::string> rev(args.rbegin(), args.rend());

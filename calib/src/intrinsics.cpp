@@ -115,8 +115,12 @@ bool posesFromLens(const lens::Lens& l, const BoardSpec& board, const std::vecto
     }
     if (n.size() < 6) return false;
     cv::Mat rvec, tvec;
-    if (!cv::solvePnP(o, n, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec, tvec, false,
-                      cv::SOLVEPNP_IPPE)) {
+    try {
+      if (!cv::solvePnP(o, n, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec, tvec, false,
+                        cv::SOLVEPNP_IPPE)) {
+        return false;
+      }
+    } catch (const cv::Exception&) {
       return false;
     }
     poses.push_back({rvec.at<double>(0), rvec.at<double>(1), rvec.at<double>(2), tvec.at<double>(0),
@@ -533,7 +537,8 @@ std::optional<std::vector<Eigen::Vector2d>> detectChessboard(const GrayImage& im
                         cv::norm(a - corners[static_cast<std::size_t>(i + board.cols * (j + 1))]));
     }
   }
-  if (!detail::refineSaddles(m, corners, std::clamp(static_cast<int>(side / 3), 2, 15))) {
+  if (!detail::refineSaddles(detail::saddleImage(m), corners,
+                             std::clamp(static_cast<int>(side / 3), 2, 15))) {
     return std::nullopt;
   }
   std::vector<Eigen::Vector2d> out;
@@ -571,15 +576,26 @@ Expected<IntrinsicsCalibration> calibrateIntrinsics(int width, int height, const
     for (int id : v.ids) {
       if (id < 0 || id >= board.count() || seen[static_cast<std::size_t>(id)]++) {
         return fail(ErrorCode::kInvalidArgument,
-                    fmt::format("intrinsics: view {}: corner id {} is repeated or not on the "
-                                "{}x{} board",
-                                v.name, id, board.cols, board.rows));
+                    fmt::format("intrinsics: view {}: corner id {} is {}", v.name, id,
+                                id < 0 || id >= board.count()
+                                    ? fmt::format("not on the {}x{} board", board.cols, board.rows)
+                                    : std::string("repeated")));
       }
     }
     if (v.corners.size() < 6) {
       return fail(ErrorCode::kInvalidArgument,
                   fmt::format("intrinsics: view {} has {} corners; a view needs at least 6", v.name,
                               v.corners.size()));
+    }
+    // Corners on one line of the board do not fix a pose.
+    const auto [c0, c1] = std::minmax_element(
+        v.ids.begin(), v.ids.end(), [&](int a, int c) { return a % board.cols < c % board.cols; });
+    const auto [r0, r1] = std::minmax_element(
+        v.ids.begin(), v.ids.end(), [&](int a, int c) { return a / board.cols < c / board.cols; });
+    if (*c0 % board.cols == *c1 % board.cols || *r0 / board.cols == *r1 / board.cols) {
+      return fail(ErrorCode::kInvalidArgument,
+                  fmt::format("intrinsics: view {}: its {} corners lie on one line of the board",
+                              v.name, v.corners.size()));
     }
   }
   if (views.size() < 3) {

@@ -199,16 +199,21 @@ struct CpCandidate {
 /// The control points a pair writes to the .pto. Hugin weights every control point alike, where
 /// the bundle adjustment weights each observation by its keypoint's scale: a coarse keypoint
 /// that the solve keeps (its residual is within its own sigma) can be 2-10 px off, and Hugin
-/// would fit to it. So: none scored above kMaxScorePx, and at most kMax spread over the first
-/// image as cpfind's sieve does (the best in each of kCols x kRows cells, the cells' best first),
-/// then the best of the rest.
+/// would fit to it. So: none scored above kMaxScorePx (unless fewer than kMin are below it: then
+/// the best kMin), and at most kMax spread over the first image as cpfind's sieve does (the best
+/// in each of kCols x kRows cells, the cells' best first), then the best of the rest.
 std::vector<CpCandidate> pickControlPoints(std::vector<CpCandidate> c, int width, int height) {
-  constexpr std::size_t kMax = 40;
+  constexpr std::size_t kMax = 40, kMin = 8;
   constexpr int kCols = 8, kRows = 5;
   constexpr double kMaxScorePx = 1.5;
-  std::erase_if(c, [](const CpCandidate& x) { return !(x.score <= kMaxScorePx); });
+  std::erase_if(c, [](const CpCandidate& x) { return !std::isfinite(x.score); });
   std::stable_sort(c.begin(), c.end(),
                    [](const CpCandidate& a, const CpCandidate& b) { return a.score < b.score; });
+  // Above the cut only where a pair would otherwise write fewer than kMin: a pair left
+  // without control points is not connected in Hugin.
+  std::size_t good = 0;
+  while (good < c.size() && c[good].score <= kMaxScorePx) ++good;
+  c.resize(std::min(c.size(), std::max(good, kMin)));
   std::vector<CpCandidate> out, rest;
   std::vector<char> taken(kCols * kRows, 0);
   for (const CpCandidate& x : c) {

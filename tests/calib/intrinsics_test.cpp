@@ -232,7 +232,42 @@ TEST(Intrinsics, RecoversABrownConradyLensFromCharucoViews) {
   bad[0].ids[1] = bad[0].ids[0];
   auto r = calibrateIntrinsics(kW, kH, b, bad, {});
   ASSERT_FALSE(r);
-  EXPECT_NE(r.error().message.find("repeated"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("is repeated"), std::string::npos) << r.error().message;
+  // Off the board, unpaired, or all on one row of the board: refused by name.
+  bad = views;
+  bad[1].ids[0] = b.count();
+  r = calibrateIntrinsics(kW, kH, b, bad, {});
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("not on the 9x6 board"), std::string::npos) << r.error().message;
+  bad = views;
+  bad[1].ids.pop_back();
+  r = calibrateIntrinsics(kW, kH, b, bad, {});
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("corners and"), std::string::npos) << r.error().message;
+  bad = views;
+  // The longest row of corners any view has.
+  BoardView row{"row", {}, {}};
+  std::size_t at = 0;
+  for (std::size_t v = 0; v < views.size(); ++v) {
+    for (int j = 0; j < b.rows; ++j) {
+      BoardView one{"row", {}, {}};
+      for (std::size_t k = 0; k < views[v].ids.size(); ++k) {
+        if (views[v].ids[k] / b.cols == j) {
+          one.ids.push_back(views[v].ids[k]);
+          one.corners.push_back(views[v].corners[k]);
+        }
+      }
+      if (one.ids.size() > row.ids.size()) {
+        row = one;
+        at = v;
+      }
+    }
+  }
+  ASSERT_GE(row.ids.size(), 6u);
+  bad[at] = row;
+  r = calibrateIntrinsics(kW, kH, b, bad, {});
+  ASSERT_FALSE(r);
+  EXPECT_NE(r.error().message.find("lie on one line"), std::string::npos) << r.error().message;
 }
 
 TEST(Intrinsics, RecoversAFisheyeLens) {
