@@ -147,12 +147,10 @@ std::optional<BoardView> detectCharuco(const GrayImage& img, const BoardSpec& b,
   }
   if (static_cast<int>(ids.size()) < min_corners) return std::nullopt;
   // OpenCV refines the interpolated corners to 0.1 px only (its default DetectorParameters):
-  // refined again as the chessboard's are, in a window inside the four squares around each
-  // corner clear of their markers (a margin of (1 - marker / square) / 2 of the smallest
-  // square seen between neighbouring corners).
-  // Each corner in its own window: its nearest identified neighbour sets the local square; a
-  // corner without one takes the median of the others' (left unrefined, OpenCV's estimate is
-  // half a pixel off on each axis).
+  // each is refined again as the chessboard's are, in its own window inside the four squares
+  // around it, clear of their markers: (1 - marker / square) / 2 of the local square, which
+  // its nearest identified neighbour sets, or for a corner without one the median of the
+  // others' (left unrefined, OpenCV's estimate is half a pixel off on each axis).
   const double margin = 0.5 * (1 - markerMm(b) / b.square_mm);
   std::vector<double> side(ids.size(), 0.0);
   std::vector<double> known;
