@@ -120,15 +120,10 @@ bool refineSaddles(const cv::Mat& smooth, std::vector<cv::Point2f>& corners, int
 }  // namespace detail
 
 std::optional<BoardView> detectCharuco(const GrayImage& img, const BoardSpec& b, int min_corners) {
-  if (img.width <= 0 || img.height <= 0 ||
-      img.pixels.size() !=
-          static_cast<std::size_t>(img.width) * static_cast<std::size_t>(img.height)) {
-    return std::nullopt;
-  }
+  if (!detail::validGray(img)) return std::nullopt;
   const auto board = detail::charucoBoard(b);
   if (!board) return std::nullopt;
-  // OpenCV reads the buffer in place (not modified).
-  const cv::Mat m(img.height, img.width, CV_8UC1, const_cast<std::uint8_t*>(img.pixels.data()));
+  const cv::Mat m = detail::asMat(img);
   std::vector<std::vector<cv::Point2f>> marker_corners;
   std::vector<int> marker_ids;
   const auto params = cv::aruco::DetectorParameters::create();

@@ -34,11 +34,7 @@ Eigen::Matrix3d cvToRelcam() {
   return c;
 }
 
-cv::Mat asMat(const GrayImage& img) {
-  // OpenCV reads the buffer; nothing writes through the cast.
-  return cv::Mat(img.height, img.width, CV_8UC1,
-                 const_cast<std::uint8_t*>(img.pixels.data()));  // NOLINT
-}
+using detail::asMat;
 
 /// One corner's reprojection: the board point through the view's pose (angle-axis and
 /// translation in OpenCV's camera frame, mm) and the lens, minus the detected pixel.
@@ -494,10 +490,7 @@ Expected<void> writeGrayPng(const std::filesystem::path& path, const GrayImage& 
 
 std::optional<std::vector<Eigen::Vector2d>> detectChessboard(const GrayImage& img,
                                                              const BoardSpec& board) {
-  if (img.width <= 0 || img.height <= 0 ||
-      img.pixels.size() !=
-          static_cast<std::size_t>(img.width) * static_cast<std::size_t>(img.height) ||
-      board.cols < 2 || board.rows < 2) {
+  if (!detail::validGray(img) || board.cols < 2 || board.rows < 2) {
     return std::nullopt;
   }
   const cv::Mat m = asMat(img);
